@@ -51,11 +51,18 @@ class HilWorld:
         clock: SimClock (devices stepped by the clock) or MonotonicClock (devices in a thread).
         ft_source: "mujoco" (contact with a wall at ``wall_at_m``) or a (K, 7) recorded series.
         bus_fault: an optional fault on the frames the bridge receives.
+        ft_tip_path_m: with a recorded series, the simulated tip's (K, 3) plate-frame path: the
+            series is then played by where the arm's tip is (``RecordedWrench`` by position),
+            not from the first request on.
     """
 
     def __init__(self, robot, plan, trajectory, clock, ft_source="mujoco", wall_at_m: float | None = None,
                  bus_fault: BusFault | None = None, seed: int = 0, log_dir: str | Path | None = None,
-                 monitor_config: MonitorConfig = MonitorConfig(), rate_hz: float = 500.0, bus_monitor: bool = True):
+                 monitor_config: MonitorConfig = MonitorConfig(), rate_hz: float = 500.0, bus_monitor: bool = True,
+                 ft_tip_path_m: np.ndarray | None = None):
+        if ft_tip_path_m is not None and (isinstance(ft_source, str) or callable(ft_source)):
+            raise ConfigError("ft_tip_path_m goes with a recorded (K, 7) wrench series, not with "
+                              f"ft_source {ft_source!r}")
         self.robot, self.plan, self.traj, self.clock = robot, plan, trajectory, clock
         self.monitor_config, self.rate_hz = monitor_config, rate_hz
         n_arm = robot.n_arm
@@ -79,7 +86,8 @@ class HilWorld:
             d = push_direction(plan) if wall_at_m is not None else np.array([1.0, 0.0])
             self.source = MujocoContactWrench(robot, q_full, wall_at_m, d)
         else:
-            self.source = RecordedWrench(ft_source)
+            tip = (lambda: np.asarray(tip_in_plate(robot, q_full()))) if ft_tip_path_m is not None else None  # noqa: E731
+            self.source = RecordedWrench(ft_source, ft_tip_path_m, tip)
         self.ft_sim = SimFtSensor(self.source, self.cal, self.ids, seed=seed)
         self.runner = DeviceRunner(self.dev_bus, [self.ft_sim, *self.axes, self.arm], clock)
         self.session: SessionLog | None = None
@@ -183,14 +191,16 @@ def prepare(robot_name: str, skill: str):
 def run_once(robot, plan, trajectory, *, fault: str | None = None, fault_at_s: float = 0.3, rate_hz: float = 500.0,
              realtime: bool = False, ft_source="mujoco", wall_at_m: float | None = None, log_dir=None,
              max_duration_s: float = 60.0, monitor_config: MonitorConfig = MonitorConfig(), seed: int = 0,
-             hold_after_s: float = 0.0, fault_force_n: float = 40.0, bus_monitor: bool = True) -> HilRun:
+             hold_after_s: float = 0.0, fault_force_n: float = 40.0, bus_monitor: bool = True,
+             ft_tip_path_m: np.ndarray | None = None) -> HilRun:
     """Run the plan once through the bridge against the simulated devices, optionally with one
-    fault starting ``fault_at_s`` after streaming starts."""
+    fault starting ``fault_at_s`` after streaming starts. ``ft_source``, ``wall_at_m`` and
+    ``ft_tip_path_m``: the F/T simulator's wrench source (see :class:`HilWorld`)."""
     clock = MonotonicClock() if realtime else SimClock()
     cfg = StreamConfig(rate_hz=rate_hz, max_duration_s=max_duration_s, hold_after_s=hold_after_s)
     world = HilWorld(robot, plan, trajectory, clock, ft_source, wall_at_m,
                      BusFault(fault, math.inf) if fault in BUS_FAULTS else None, seed, log_dir, monitor_config, rate_hz,
-                     bus_monitor)
+                     bus_monitor, ft_tip_path_m)
     try:
         world.start()
         lim = robot.limits

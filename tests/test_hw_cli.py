@@ -39,6 +39,12 @@ def test_hil_bad_input_exit_2(argv, msg, capsys):
     assert msg in capsys.readouterr().err
 
 
+def test_hil_with_a_bad_wrench_record_exit_2(tmp_path, capsys):
+    (tmp_path / "w.npz").write_text("not a zip")
+    assert main(["hil", "--robot", "franka_panda", "--skill", "push_pos_x", "--wrench", str(tmp_path / "w.npz")]) == 2
+    assert "--wrench: " in capsys.readouterr().err
+
+
 def test_replay_of_a_non_session_exit_2(tmp_path, capsys):
     assert main(["replay", str(tmp_path)]) == 2
     assert "no session.json" in capsys.readouterr().err

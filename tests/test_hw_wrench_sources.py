@@ -1,5 +1,5 @@
-"""Wrench sources of the F/T simulator: MuJoCo contact with the wall, recorded playback, the mpm
-hand-off conversion and the synthesized push series."""
+"""Wrench sources of the F/T simulator: MuJoCo contact with the wall, recorded playback (by time and
+by position), the record file, the mpm hand-off conversion and the synthesized push series."""
 import types
 
 import numpy as np
@@ -7,7 +7,15 @@ import pytest
 
 import robots
 from hw_bridge.errors import ConfigError
-from hw_bridge.sim.wrench import MujocoContactWrench, RecordedWrench, push_direction, series_from_mpm
+from hw_bridge.sim.wrench import (
+    MujocoContactWrench,
+    RecordedWrench,
+    load_wrench_record,
+    nearest_on_path,
+    push_direction,
+    save_wrench_record,
+    series_from_mpm,
+)
 
 
 @pytest.fixture(scope="module")
@@ -46,6 +54,57 @@ def test_recorded_series_plays_from_the_first_call():
         RecordedWrench(np.zeros((3, 6)))
     with pytest.raises(ConfigError, match="strictly increasing"):
         RecordedWrench(np.zeros((3, 7)))
+
+
+def test_nearest_on_path_walks_forward_and_keeps_a_push_apart_from_its_retreat():
+    # A push along +x to x = 2, then a retreat back and up that passes over the push.
+    path = np.array([[0.0, 0, 0], [1, 0, 0], [2, 0, 0], [1.5, 0, 1], [1, 0, 2]])
+    assert nearest_on_path(path, [-5.0, 0, 3]) == (0, 0.0, pytest.approx(np.hypot(5, 3)))  # not there yet
+    i, u, d = nearest_on_path(path, [1.5, 0, 0.1])
+    assert (i, u) == (1, pytest.approx(0.5)) and d == pytest.approx(0.1)
+    # A point about as near the push as the retreat: from the start it is on the push (the first
+    # local minimum); from segment 2 on (the cursor after the push) it is on the retreat.
+    assert nearest_on_path(path, [1.5, 0, 0.3])[:2] == (1, pytest.approx(0.5))
+    assert nearest_on_path(path, [1.5, 0, 0.3], start=2)[:2] == (2, pytest.approx(0.44))
+    assert nearest_on_path(path, [9.0, 0, 9], start=3)[:2] == (3, 1.0)  # past the end: held there
+
+
+def test_recorded_series_played_by_position_follows_the_tip_not_the_clock():
+    # Force rises 0 -> 3 N over x 0..3 mm along +x (three rows), whatever the times.
+    s = np.array([[0.0, 0, 0, 0, 0, 0, 0], [0.001, -1.5, 0, 0, 0, 0, 0], [0.002, -3, 0, 0, 0, 0, 0]])
+    path = np.array([[0.0, 0, 0.005], [0.0015, 0, 0.005], [0.003, 0, 0.005]])
+    tip = {"p": np.array([-0.05, 0, 0.05])}
+    r = RecordedWrench(s, path, tip=lambda: tip["p"])
+    np.testing.assert_allclose(r(100.0), 0.0)  # before the path: the first row
+    tip["p"] = np.array([0.00075, 0, 0.005])
+    np.testing.assert_allclose(r(0.0)[0], -0.75)
+    assert r.distance_m == pytest.approx(0.0)
+    tip["p"] = np.array([0.01, 0, 0.005])
+    np.testing.assert_allclose(r(-3.0)[0], -3.0)  # past its end: the last row
+    with pytest.raises(ConfigError, match=r"\(3, 3\), one position per series row"):
+        RecordedWrench(s, path[:2], tip=lambda: np.zeros(3))
+    with pytest.raises(ConfigError, match="needs tip"):
+        RecordedWrench(s, path)
+
+
+def test_wrench_record_file_round_trip_and_errors(tmp_path):
+    s = np.array([[0.0, 0, 0, 0, 0, 0, 0], [0.5, 1, 2, 3, 0, 0, 0]])
+    path = np.array([[0.0, 0, 0], [0.01, 0, 0]])
+    save_wrench_record(tmp_path / "a.npz", s, path)
+    got, tip = load_wrench_record(tmp_path / "a.npz")
+    np.testing.assert_array_equal(got, s)
+    np.testing.assert_array_equal(tip, path)
+    save_wrench_record(tmp_path / "b.npz", s)
+    assert load_wrench_record(tmp_path / "b.npz")[1] is None
+    np.savez(tmp_path / "c.npz", other=s)
+    with pytest.raises(ConfigError, match=r"c\.npz: a wrench record needs an array 'series'"):
+        load_wrench_record(tmp_path / "c.npz")
+    (tmp_path / "d.npz").write_text("not a zip")
+    with pytest.raises(ConfigError, match=r"d\.npz: not a wrench record"):
+        load_wrench_record(tmp_path / "d.npz")
+    np.savez(tmp_path / "e.npz", series=s[:, :6])
+    with pytest.raises(ConfigError, match=r"e\.npz: a recorded wrench series must be \(K >= 2, 7\)"):
+        load_wrench_record(tmp_path / "e.npz")
 
 
 def test_series_from_an_mpm_wrench():

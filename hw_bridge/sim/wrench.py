@@ -10,14 +10,21 @@
   stiffer wherever more tines touch it.)
 * :class:`RecordedWrench`: a recorded series (t, Fx, Fy, Fz, Tx, Ty, Tz) — the hand-off format
   for the mpm engine's fork wrench (:func:`series_from_mpm` converts ``scene.wrench()``) — played
-  back from the first call.
+  back from the first call, or, given the simulated tip's path, by where the streamed tip is
+  (:func:`nearest_on_path`): the bridge's trajectory is time-scaled against the SkillPlan and
+  starts after arming and tare, so the same force at the same *place* needs the position.
+  :func:`save_wrench_record` / :func:`load_wrench_record` keep a series (and path) in an ``.npz``
+  (``repeat-feeding hil --wrench``).
 """
 from __future__ import annotations
 
+import io
 from typing import Callable
 
 import mujoco
 import numpy as np
+
+from skills.files import write_atomic
 
 from ..errors import ConfigError
 
@@ -106,25 +113,122 @@ class MujocoContactWrench:
         return np.concatenate([R.T @ f, R.T @ tq])
 
 
-class RecordedWrench:
-    """Plays a recorded wrench series from the first call on (linear interpolation, held at the
-    ends). ``series``: (K, 7) rows (t_s, Fx, Fy, Fz, Tx, Ty, Tz) in the sensor frame, t strictly
-    increasing."""
+def nearest_on_path(path_m: np.ndarray, p_m: np.ndarray, start: int = 0) -> tuple[int, float, float]:
+    """The point of a polyline nearest ``p_m``, searched forward from segment ``start``.
 
-    def __init__(self, series: np.ndarray):
+    Walks the segments ``[path[i], path[i + 1]]`` from ``start`` on while the next one is at
+    least as near as the current one (the first local minimum of the distance), so a path that
+    later doubles back near itself (a push, then a retreat from where it stopped) is not
+    confused with its earlier part, and a point that has not reached the path yet stays at its
+    start.
+
+    Args:
+        path_m: (K >= 2, 3) polyline, m.
+        p_m: (3,) point, m.
+        start: first segment to consider, in 0 .. K - 2.
+    Returns:
+        (i, u, d): segment i, parameter u in [0, 1] along it (the point is
+        ``(1 - u) path[i] + u path[i + 1]``) and its distance to ``p_m``, m.
+    """
+    P, p = path_m, np.asarray(p_m, float)
+
+    def on(j: int) -> tuple[float, float]:
+        a, ab = P[j], P[j + 1] - P[j]
+        L2 = float(ab @ ab)
+        u = 0.0 if L2 == 0.0 else min(1.0, max(0.0, float((p - a) @ ab) / L2))
+        return float(np.linalg.norm(a + u * ab - p)), u
+
+    i = min(max(int(start), 0), len(P) - 2)
+    d, u = on(i)
+    while i + 1 < len(P) - 1:
+        d2, u2 = on(i + 1)
+        if d2 > d:
+            break
+        i, d, u = i + 1, d2, u2
+    return i, u, d
+
+
+class RecordedWrench:
+    """Plays a recorded wrench series. ``series``: (K, 7) rows (t_s, Fx, Fy, Fz, Tx, Ty, Tz) in
+    the sensor frame, t strictly increasing.
+
+    By time (default): from the first call on, linear interpolation, held at the ends.
+
+    By position: with ``tip_path_m`` (K, 3), where the simulated tip was at each row (plate
+    frame, m), and ``tip``, a callable -> (3,) the streamed tip's position now (plate frame, m),
+    each call returns the rows interpolated at the point of the recorded path nearest the tip
+    (:func:`nearest_on_path`, searched forward from the last call's segment): the force the
+    simulated fork felt where the streamed fork is now, whatever the two time bases. Before the
+    tip reaches the recorded path this is the first row, after it the last (held at the ends,
+    as by time). It assumes the tip follows the recorded path (the same plan); ``distance_m``
+    after each call says how far it was from it.
+    """
+
+    def __init__(self, series: np.ndarray, tip_path_m: np.ndarray | None = None,
+                 tip: Callable[[], np.ndarray] | None = None):
         s = np.asarray(series, float)
         if s.ndim != 2 or s.shape[1] != 7 or s.shape[0] < 2:
             raise ConfigError(f"a recorded wrench series must be (K >= 2, 7) rows (t, Fx, Fy, Fz, Tx, Ty, Tz), got {s.shape}")
         if not np.all(np.isfinite(s)) or np.any(np.diff(s[:, 0]) <= 0):
             raise ConfigError("a recorded wrench series needs finite values and strictly increasing times")
         self.series = s
+        self.path: np.ndarray | None = None
+        if tip_path_m is not None:
+            path = np.asarray(tip_path_m, float)
+            if path.shape != (len(s), 3) or not np.all(np.isfinite(path)):
+                raise ConfigError(f"a recorded tip path must be finite ({len(s)}, 3), one position per series row, "
+                                  f"got {path.shape}")
+            if tip is None:
+                raise ConfigError("playing a recorded wrench by position needs tip, the streamed tip's position")
+            self.path = path
+        self.tip = tip
+        self.distance_m = 0.0
+        self._seg = 0
         self._t0: float | None = None
 
     def __call__(self, now_s: float) -> np.ndarray:
+        if self.path is not None:
+            i, u, self.distance_m = nearest_on_path(self.path, self.tip(), self._seg)  # type: ignore[misc]
+            self._seg = i
+            return (1.0 - u) * self.series[i, 1:] + u * self.series[i + 1, 1:]
         if self._t0 is None:
             self._t0 = now_s
         t = now_s - self._t0 + self.series[0, 0]
         return np.array([np.interp(t, self.series[:, 0], self.series[:, k]) for k in range(1, 7)])
+
+
+def save_wrench_record(path, series: np.ndarray, tip_path_m: np.ndarray | None = None) -> None:
+    """Write a recorded series (K, 7) and optionally its tip path (K, 3, plate frame, m) to an
+    ``.npz`` (arrays ``series`` and ``tip_path_m``; atomically), checked as :class:`RecordedWrench`
+    checks them."""
+    RecordedWrench(series, tip_path_m, tip=(lambda: np.zeros(3)) if tip_path_m is not None else None)
+    arrays = {"series": np.asarray(series, float)}
+    if tip_path_m is not None:
+        arrays["tip_path_m"] = np.asarray(tip_path_m, float)
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    write_atomic(path, buf.getvalue())
+
+
+def load_wrench_record(path) -> tuple[np.ndarray, np.ndarray | None]:
+    """(series (K, 7), tip path (K, 3) or None) from an ``.npz`` written by :func:`save_wrench_record`.
+
+    Raises:
+        ConfigError: the file is not such a record (names the file and what is wrong).
+    """
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            if "series" not in z.files:
+                raise ConfigError(f"{path}: a wrench record needs an array 'series' (K, 7); it has {', '.join(z.files) or 'none'}")
+            series = np.asarray(z["series"], float)
+            tip = np.asarray(z["tip_path_m"], float) if "tip_path_m" in z.files else None
+    except (OSError, ValueError) as e:
+        raise ConfigError(f"{path}: not a wrench record (.npz with 'series' and optional 'tip_path_m'): {e}") from None
+    try:
+        RecordedWrench(series, tip, tip=(lambda: np.zeros(3)) if tip is not None else None)
+    except ConfigError as e:
+        raise ConfigError(f"{path}: {e}") from None
+    return series, tip
 
 
 def series_from_mpm(wrench, t0_s: float | None = None) -> np.ndarray:

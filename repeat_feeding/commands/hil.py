@@ -16,14 +16,16 @@ def register(sub: argparse._SubParsersAction) -> None:
             "Plan and validate a skill on a robot, then stream it through the whole hardware bridge "
             "(F/T over CAN, ODrive utensil axes, arm interface, stop monitor, records) against simulated "
             "devices: a MuJoCo arm, ODrive axis simulators and an ATI F/T simulator fed by MuJoCo contact "
-            "with a wall halfway along the push. Each fault in --faults gets its own run, injected "
-            "--fault-at seconds after streaming starts, and must end in a safety stop. "
+            "with a wall halfway along the push, or playing a recorded wrench (--wrench). Each fault in "
+            "--faults gets its own run, injected --fault-at seconds after streaming starts, and must end in "
+            "a safety stop. "
             "Exit code 0 = every run ended safely as expected, 1 = a check failed, 2 = bad input."),
         epilog=("examples:\n"
                 "  repeat-feeding hil --robot franka_panda --skill push_pos_x\n"
                 "  repeat-feeding hil --robot franka_panda --skill push_pos_x --faults drop,force_spike --json\n"
                 "  repeat-feeding hil --robot kinova_gen3_7dof --skill skewer --log-dir runs/s1 && "
-                "repeat-feeding replay runs/s1"),
+                "repeat-feeding replay runs/s1\n"
+                "  repeat-feeding hil --robot franka_panda --skill push_pos_x --wrench mpm_push.npz --clock sim"),
         formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--robot", required=True, help="robot name (see `repeat-feeding robots`)")
     p.add_argument("--skill", required=True, help="skill name (see `repeat-feeding validate --help`)")
@@ -35,6 +37,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="real: monotonic clock, devices in their own thread (default); sim: stepped clock, faster than real time")
     p.add_argument("--rt-priority", type=int, default=0, metavar="P",
                    help="with --clock real: run under SCHED_FIFO priority P (1..99) if the system allows it; 0 = normal")
+    p.add_argument("--wrench", metavar="FILE.npz",
+                   help="feed the F/T simulator a recorded wrench instead of MuJoCo contact with a wall: an .npz "
+                        "written by hw_bridge.sim.wrench.save_wrench_record, 'series' (K, 7) rows t, F, T in the "
+                        "sensor frame (e.g. series_from_mpm(scene.wrench())), played by where the tip is when it "
+                        "has 'tip_path_m' (K, 3, plate frame), else by time from the first F/T request")
     p.add_argument("--log-dir", metavar="DIR", help="write session logs here (one sub-directory per run)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(func=run)
@@ -47,6 +54,7 @@ def run(args: argparse.Namespace) -> int:
     from hw_bridge.errors import ConfigError
     from hw_bridge.faults import parse_faults
     from hw_bridge.hil import default_wall_at_m, prepare, run_once
+    from hw_bridge.sim.wrench import load_wrench_record
 
     if args.robot not in robots.available() and not args.robot.endswith(".toml"):
         raise UsageError(f"unknown robot {args.robot!r}; available: {', '.join(robots.available())}")
@@ -60,6 +68,12 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--rate {args.rate}: allowed 100..1000 Hz")
     if args.fault_at <= 0:
         raise UsageError(f"--fault-at {args.fault_at}: must be > 0 s")
+    source, tip_path = "mujoco", None
+    if args.wrench:
+        try:
+            source, tip_path = load_wrench_record(args.wrench)
+        except ConfigError as e:
+            raise UsageError(f"--wrench: {e}") from None
     if args.rt_priority:
         import os
 
@@ -74,12 +88,13 @@ def run(args: argparse.Namespace) -> int:
         print(f"repeat-feeding hil: {args.skill} is not feasible on {args.robot}: {'; '.join(rep.reasons[:3])}",
               file=sys.stderr)
         return 1
-    wall = default_wall_at_m(robot, plan)
+    wall = default_wall_at_m(robot, plan) if not args.wrench else None
     runs = []
     for fault in (faults or (None,)):
         log_dir = Path(args.log_dir) / (fault or "nominal") if args.log_dir else None
         r = run_once(robot, plan, rep.trajectory, fault=fault, fault_at_s=args.fault_at, rate_hz=args.rate,
-                     realtime=args.clock == "real", wall_at_m=wall, log_dir=log_dir)
+                     realtime=args.clock == "real", ft_source=source, wall_at_m=wall, log_dir=log_dir,
+                     ft_tip_path_m=tip_path)
         runs.append(r.to_dict())
     ok = all(all(v for v in r["checks"].values() if isinstance(v, bool)) for r in runs)
     lat = [r["stop_latency_ms"] for r in runs if r["stop_latency_ms"] is not None]
@@ -91,7 +106,9 @@ def run(args: argparse.Namespace) -> int:
         "phase_stops": [dict(ps, fault=r["fault"]) for r in runs for ps in r["phase_stops"]],
         "safety_stops": [dict(ss, fault=r["fault"]) for r in runs for ss in r["safety_stops"]],
         "stop_latency_ms": max(lat) if lat else None,
-        "wall_at_m": wall, "clock": args.clock, "runs": runs,
+        "wall_at_m": wall, "wrench": args.wrench,
+        "wrench_played_by": None if not args.wrench else ("position" if tip_path is not None else "time"),
+        "clock": args.clock, "runs": runs,
     }
     for s in summary["phase_stops"]:
         s.pop("q", None)
@@ -99,7 +116,8 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(summary, indent=1, default=float))
     else:
         print(f"hil {args.robot} {args.skill} at {args.rate:.0f} Hz ({args.clock} clock)"
-              + (f", wall {wall * 1e3:.1f} mm along the push" if wall is not None else ""))
+              + (f", wall {wall * 1e3:.1f} mm along the push" if wall is not None else "")
+              + (f", F/T from {args.wrench} (by {summary['wrench_played_by']})" if args.wrench else ""))
         for r in runs:
             name = r["fault"] or "nominal"
             stops = "; ".join(f"{s['cause']} @ cycle {s['cycle']}" for s in r["safety_stops"]) or "none"
