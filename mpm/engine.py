@@ -30,6 +30,7 @@ FORK_CHUNK = 64  # substeps of fork states uploaded at once (one numpy -> field 
 Q_BITS = 30  # fixed point: one reference particle mass (x 1 m/s) = 2^30 counts
 WRENCH_SCALE = float(2**40)  # fixed point of the F/T impulse accumulator: counts per N s
 NO_BAD = 2**31 - 1  # `bad` when no particle diverged
+BLOCK = 4  # grid nodes per side of an activity block (grid buckets are multiples of 16)
 
 # fork_state layout (per copy): tip position (3) | tip rotation, row-major (9) |
 # tip linear velocity (3) | angular velocity (3) | sensor origin (3) | active | friction | -
@@ -52,6 +53,14 @@ def bucket(n: int, floor: int = 16384) -> int:
     (the loops run over the particles and nodes in use, not over the allocation)."""
     b = floor
     while b < n:
+        b *= 2
+    return b
+
+
+def batch_bucket(k: int) -> int:
+    """Copies an engine holds for a scene of k: the next power of two (few compiled variants)."""
+    b = 1
+    while b < k:
         b *= 2
     return b
 
@@ -197,16 +206,29 @@ def _herschel_bulkley(s, par, dt):
         x = 0.0
         if n == 1.0:  # Bingham: linear in x
             x = (s_trial - ty) / (2.0 * mu + 2.0 * k / dt)
-        else:  # the left side falls, the right rises in x: bisection on [0, nrm]
-            lo, hi = 0.0, nrm
-            for _ in range(24):
-                m = 0.5 * (lo + hi)
-                g = 2.0 * mu * (nrm - m) - ty - 1.41421356 * k * ti.pow(1.41421356 * m / dt, n)
+        else:
+            # g(x) = 2 G (nrm - x) - tau_y - sqrt2 k (sqrt2 x / dt)^n falls in x and has its
+            # root in [0, (s_trial - tau_y) / 2G] (the elastic bound: no viscous stress).
+            # Newton kept inside the bracket (bisection when it leaves it): ~4 iterations
+            # reach f32 precision where plain bisection took 24 power evaluations.
+            lo, hi = 0.0, (s_trial - ty) / (2.0 * mu)
+            x = hi
+            a = 1.41421356 * k * ti.pow(1.41421356 / dt, n)  # g = 2G(nrm - x) - ty - a x^n
+            for _ in range(12):
+                xn = ti.pow(x, n)
+                g = 2.0 * mu * (nrm - x) - ty - a * xn
                 if g > 0:
-                    lo = m
+                    lo = x
                 else:
-                    hi = m
-            x = 0.5 * (lo + hi)
+                    hi = x
+                dg = -2.0 * mu - a * n * xn / ti.max(x, 1e-30)
+                x_new = x - g / dg
+                if not (x_new > lo and x_new < hi):
+                    x_new = 0.5 * (lo + hi)
+                if ti.abs(x_new - x) <= 1e-6 * hi:
+                    x = x_new
+                    break
+                x = x_new
         out = ti.exp(tr / 3.0 + eps_hat * (1.0 - x / nrm))
     return out
 
@@ -219,10 +241,12 @@ class Engine:
         capacity: particle slots (all copies together).
         grid: nodes per axis (nx, ny, nz) of one copy's grid (a bucket >= the domain).
         batch: number of copies K.
+        parts: partial momentum grids per copy (CPU: one per thread, so that one copy's
+            particles are scattered by every thread without atomics); 1 with atomics (GPU).
     """
 
-    def __init__(self, capacity: int, grid: tuple[int, int, int], batch: int):
-        self.capacity, self.grid, self.batch = capacity, tuple(grid), batch
+    def __init__(self, capacity: int, grid: tuple[int, int, int], batch: int, parts: int = 1):
+        self.capacity, self.grid, self.batch, self.parts = capacity, tuple(grid), batch, max(1, int(parts))
         fb = ti.FieldsBuilder()
         # -- particles ---------------------------------------------------------------
         self.x = ti.Vector.field(3, ti.f32)  # position, m
@@ -232,11 +256,19 @@ class Engine:
         self.Jp = ti.field(ti.f32)  # fluid J | snow plastic J | sand log-volume correction
         self.vol = ti.field(ti.f32)  # rest volume, m^3
         self.mat = ti.field(ti.i32)  # row of the material table
-        fb.dense(ti.i, capacity).place(self.x, self.v, self.C, self.F, self.Jp, self.vol, self.mat)
+        self.A = ti.Matrix.field(3, 3, ti.f32)  # this substep's APIC affine term (stress + mass C), kg/s
+        fb.dense(ti.i, capacity).place(self.x, self.v, self.C, self.F, self.Jp, self.vol, self.mat, self.A)
         # -- grid (K copies) -----------------------------------------------------------
-        self.grid_p = ti.Vector.field(4, ti.i64)  # fixed-point momentum (3) and mass
+        self.grid_p = ti.Vector.field(4, ti.i64)  # fixed-point momentum (3) and mass, per part
         self.grid_v = ti.Vector.field(3, ti.f32)  # node velocity after the grid step, m/s
-        fb.dense(ti.ijkl, (batch,) + self.grid).place(self.grid_p, self.grid_v)
+        fb.dense(ti.ijkl, (batch * self.parts,) + self.grid).place(self.grid_p)
+        fb.dense(ti.ijkl, (batch,) + self.grid).place(self.grid_v)
+        self.live = ti.field(ti.i32)  # 0: the copy is frozen (its plan is done): skipped
+        fb.dense(ti.i, batch).place(self.live)
+        # 1 where some particle scattered into a BLOCK^3 block this substep: the grid pass
+        # visits only those (food covers a few percent of a plate's domain).
+        self.active = ti.field(ti.i32)
+        fb.dense(ti.ijkl, (batch,) + tuple(g // BLOCK for g in self.grid)).place(self.active)
         # -- materials, rigid bodies, sensor ------------------------------------------
         self.mat_kind = ti.field(ti.i32)  # constitutive model (materials.ELASTIC ...)
         self.mat_par = ti.Vector.field(ROW, ti.f32)  # Material.row(): density first
@@ -259,6 +291,114 @@ class Engine:
         """Free the fields (the engine must not be used afterwards)."""
         self._tree.destroy()
 
+    @ti.func
+    def _scatter(self, p, b, lane, origin, inv_dx, dx, q_scale, atomic: ti.template()):
+        """P2G of particle p (of copy b) into momentum grid ``lane``: momentum m v + affine
+        dpos and mass, in fixed-point counts; marks copy b's activity blocks it touches."""
+        mass = self.mat_par[self.mat[p]][0] * self.vol[p]
+        Xp = (self.x[p] - origin) * inv_dx
+        base = ti.cast(Xp - 0.5, ti.i32)
+        fx = Xp - base
+        w = [0.5 * (1.5 - fx) ** 2, 0.75 - (fx - 1.0) ** 2, 0.5 * (fx - 0.5) ** 2]
+        mv_q = mass * q_scale * self.v[p]
+        aff_q = self.A[p] * q_scale
+        m_q = mass * q_scale
+        for off in ti.static(ti.grouped(ti.ndrange(3, 3, 3))):
+            dpos = (off - fx) * dx
+            weight = w[off[0]][0] * w[off[1]][1] * w[off[2]][2]
+            mom = weight * (mv_q + aff_q @ dpos)
+            q = ti.cast(ti.Vector([mom[0], mom[1], mom[2], weight * m_q]), ti.i64)
+            I = base + off
+            if ti.static(atomic):
+                self.grid_p[lane, I[0], I[1], I[2]] += q
+            else:
+                self.grid_p[lane, I[0], I[1], I[2]] = self.grid_p[lane, I[0], I[1], I[2]] + q
+        for c in ti.static(ti.grouped(ti.ndrange(2, 2, 2))):  # the 3^3 stencil spans <= 2 blocks per axis
+            Ib = (base + 2 * c) // BLOCK
+            self.active[b, Ib[0], Ib[1], Ib[2]] = 1
+
+    @ti.func
+    def _grid_node(self, b, i, j, k, nx, ny, nz, origin, dx, dt, gravity, q_scale, row, skin):
+        """One grid node: momentum -> velocity, gravity, ground / plate / fork contact, walls."""
+
+        g = ti.Vector([0, 0, 0, 0], ti.i64)
+        for t in ti.static(range(self.parts)):  # the partial grids' exact integer sum
+            gt = self.grid_p[b * self.parts + t, i, j, k]
+            if (gt != 0).any():  # read once, then clear for the next P2G (saves a grid pass)
+                self.grid_p[b * self.parts + t, i, j, k] = ti.Vector([0, 0, 0, 0], ti.i64)
+                g += gt
+        v = ti.Vector([0.0, 0.0, 0.0])
+        if g[3] > 0:
+            m_counts = ti.cast(g[3], ti.f32)
+            v = ti.Vector([ti.cast(g[0], ti.f32), ti.cast(g[1], ti.f32), ti.cast(g[2], ti.f32)]) / m_counts
+            v += dt * gravity
+            xg = origin + ti.Vector([i, j, k]) * dx
+            if self.world[W_HAS_GROUND] > 0 and xg[2] < self.world[W_GROUND_Z] + skin:
+                v = _coulomb(v, ti.Vector([0.0, 0.0, 0.0]), ti.Vector([0.0, 0.0, 1.0]), self.world[W_GROUND_MU], 0.0)
+            pc = ti.Vector([self.world[W_PLATE_C], self.world[W_PLATE_C + 1], self.world[W_PLATE_C + 2]])
+            if self.world[W_HAS_PLATE] > 0 and xg[2] - pc[2] < self.world[W_PLATE_RH] + skin:
+                d = xg - pc
+                r = ti.sqrt(d[0] * d[0] + d[1] * d[1])
+                R, rw = self.world[W_PLATE_R], self.world[W_PLATE_RW]
+                rh, th = self.world[W_PLATE_RH], self.world[W_PLATE_T]
+                phi1, g1 = _box2_sdf(r, d[2], 0.0, -th / 2, R + rw, th / 2)
+                phi2, g2 = _box2_sdf(r, d[2], R + rw / 2, (rh - th) / 2, rw / 2, (rh + th) / 2)
+                phi, gr = phi1, g1
+                if phi2 < phi1:
+                    phi, gr = phi2, g2
+                if phi < skin:
+                    er = ti.Vector([1.0, 0.0])
+                    if r > 1e-9:
+                        er = ti.Vector([d[0], d[1]]) / r
+                    n = ti.Vector([gr[0] * er[0], gr[0] * er[1], gr[1]])
+                    v = _coulomb(v, ti.Vector([0.0, 0.0, 0.0]), n.normalized(), self.world[W_PLATE_MU], 0.0)
+            if self.fork_state[row, b, FS_ACTIVE] > 0:
+                tip = ti.Vector([self.fork_state[row, b, FS_POS + a] for a in ti.static(range(3))])
+                d = xg - tip
+                fskin = self.world[W_FORK_SKIN]
+                Rm = ti.Matrix(
+                    [[self.fork_state[row, b, FS_ROT + 3 * r_ + c_] for c_ in ti.static(range(3))] for r_ in ti.static(range(3))]
+                )
+                pl = Rm.transpose() @ d  # node in the tip frame
+                blo = ti.Vector([self.world[W_FORK_LO + a] for a in ti.static(range(3))]) - fskin
+                bhi = ti.Vector([self.world[W_FORK_HI + a] for a in ti.static(range(3))]) + fskin
+                if (pl > blo).all() and (pl < bhi).all():  # cheap rejection before the boxes
+                    phi = 1e9
+                    nl = ti.Vector([0.0, 0.0, 1.0])
+                    for bi in range(ti.cast(self.world[W_FORK_NBOX], ti.i32)):
+                        bx = self.fork_box[bi]
+                        pb, nb = _box_sdf(pl, ti.Vector([bx[0], bx[1], bx[2]]), ti.Vector([bx[3], bx[4], bx[5]]))
+                        if pb < phi:
+                            phi, nl = pb, nb
+                    if phi < fskin:
+                        vel = ti.Vector([self.fork_state[row, b, FS_VEL + a] for a in ti.static(range(3))])
+                        om = ti.Vector([self.fork_state[row, b, FS_OMEGA + a] for a in ti.static(range(3))])
+                        v_obj = vel + om.cross(d)
+                        # A blade moving along its own faces (cutting) pushes the food aside at
+                        # its speed, as a wedge of 45 deg half-angle would: without it, nodes
+                        # whose normals are perpendicular to the motion would let a thin blade
+                        # pass through the food instead of splitting it.
+                        n_w = Rm @ nl
+                        speed = v_obj.norm()
+                        vn_min = 0.0
+                        if speed > 1e-6 and ti.abs(n_w.dot(v_obj)) < 0.5 * speed:
+                            vn_min = speed
+                        v_new = _coulomb(v, v_obj, n_w, self.fork_state[row, b, FS_MU], vn_min)
+                        # impulse the node gives the fork = -(its momentum change), N s
+                        imp = -(m_counts / q_scale) * (v_new - v)
+                        so = ti.Vector([self.fork_state[row, b, FS_SENSOR + a] for a in ti.static(range(3))])
+                        mom_arm = (xg - so).cross(imp)
+                        wr = ti.Vector([imp[0], imp[1], imp[2], mom_arm[0], mom_arm[1], mom_arm[2]]) * WRENCH_SCALE
+                        self.wrench[b] += ti.cast(wr, ti.i64)
+                        v = v_new
+            # domain walls are free-slip: no motion out of the domain
+            I = ti.Vector([i, j, k])
+            nI = ti.Vector([nx, ny, nz])
+            for a in ti.static(range(3)):
+                if (I[a] < WALL_CELLS and v[a] < 0) or (I[a] > nI[a] - 1 - WALL_CELLS and v[a] > 0):
+                    v[a] = 0.0
+        self.grid_v[b, i, j, k] = v
+
     # -- the substep -------------------------------------------------------------------
     @ti.kernel
     def substep(
@@ -275,16 +415,20 @@ class Engine:
         q_scale: ti.f32,
         v_max: ti.f32,
         kinds: ti.template(),
+        serial: ti.template(),
         row: ti.i32,
     ):
         # `kinds` is a bit mask of the constitutive models present (1 << kind): the models a
         # scene does not use are compiled out, so a fluid-only scene runs an mpm3d-lean kernel.
+        # `serial` (CPU): scatter each copy in one thread without atomics (see the scatter).
         # `row` selects this substep's fork state within the uploaded chunk.
         inv_dx = 1.0 / dx
         I3 = ti.Matrix.identity(ti.f32, 3)
         # ---- P2G: constitutive update, then scatter momentum and mass -----------------
         for p in range(n_particles):
             b = p // n_per_copy
+            if self.live[b] == 0:
+                continue
             mi = self.mat[p]
             kind = self.mat_kind[mi]
             par = self.mat_par[mi]
@@ -336,106 +480,47 @@ class Engine:
                         c = 2.0 * mu * (s - 1.0) * s
                         tau = U @ ti.Matrix([[c[0], 0, 0], [0, c[1], 0], [0, 0, c[2]]]) @ U.transpose()
                         tau += la * J * (J - 1.0) * I3
-            affine = -dt * vol * 4.0 * inv_dx * inv_dx * tau + mass * Cp
-            Xp = (self.x[p] - origin) * inv_dx
-            base = ti.cast(Xp - 0.5, ti.i32)
-            fx = Xp - base
-            w = [0.5 * (1.5 - fx) ** 2, 0.75 - (fx - 1.0) ** 2, 0.5 * (fx - 0.5) ** 2]
-            # in fixed-point counts: momentum m v + affine dpos, and mass
-            mv_q = mass * q_scale * self.v[p]
-            aff_q = affine * q_scale
-            m_q = mass * q_scale
-            for off in ti.static(ti.grouped(ti.ndrange(3, 3, 3))):
-                dpos = (off - fx) * dx
-                weight = w[off[0]][0] * w[off[1]][1] * w[off[2]][2]
-                mom = weight * (mv_q + aff_q @ dpos)
-                q = ti.Vector([mom[0], mom[1], mom[2], weight * m_q])
-                I = base + off
-                self.grid_p[b, I[0], I[1], I[2]] += ti.cast(q, ti.i64)
+            self.A[p] = -dt * vol * 4.0 * inv_dx * inv_dx * tau + mass * Cp
+        # Scatter. On a CPU each part of a copy's particles is scattered by one thread in
+        # order into its own partial grid, with plain adds: 4 x 27 contended 64-bit atomics
+        # per particle cost ~4x more than the whole rest of the substep. Elsewhere (GPU)
+        # atomics are cheap.
+        # Either way the sums are exact integers: the result does not depend on the order.
+        if ti.static(serial):
+            ti.loop_config(block_dim=1)  # one lane per task (the CPU default bundles 32)
+            for lane in range(self.batch * self.parts):
+                b, part = lane // self.parts, lane % self.parts
+                if self.live[b] != 0:
+                    p0 = b * n_per_copy + part * n_per_copy // self.parts
+                    p1 = b * n_per_copy + (part + 1) * n_per_copy // self.parts
+                    for p in range(p0, p1):
+                        self._scatter(p, b, lane, origin, inv_dx, dx, q_scale, False)
+        else:
+            for p in range(n_particles):
+                b = p // n_per_copy
+                if self.live[b] != 0:
+                    self._scatter(p, b, b * self.parts, origin, inv_dx, dx, q_scale, True)
 
-        # ---- grid: momentum -> velocity, gravity, contacts, walls ---------------------
+        # ---- grid: momentum -> velocity, gravity, contacts, walls (active blocks only) --
         skin = self.world[W_SKIN]
-        for b, i, j, k in ti.ndrange(self.batch, nx, ny, nz):
-            g = self.grid_p[b, i, j, k]
-            v = ti.Vector([0.0, 0.0, 0.0])
-            if (g != 0).any():  # read once, then clear for the next P2G (saves a grid pass)
-                self.grid_p[b, i, j, k] = ti.Vector([0, 0, 0, 0], ti.i64)
-            if g[3] > 0:
-                m_counts = ti.cast(g[3], ti.f32)
-                v = ti.Vector([ti.cast(g[0], ti.f32), ti.cast(g[1], ti.f32), ti.cast(g[2], ti.f32)]) / m_counts
-                v += dt * gravity
-                xg = origin + ti.Vector([i, j, k]) * dx
-                if self.world[W_HAS_GROUND] > 0 and xg[2] < self.world[W_GROUND_Z] + skin:
-                    v = _coulomb(v, ti.Vector([0.0, 0.0, 0.0]), ti.Vector([0.0, 0.0, 1.0]), self.world[W_GROUND_MU], 0.0)
-                pc = ti.Vector([self.world[W_PLATE_C], self.world[W_PLATE_C + 1], self.world[W_PLATE_C + 2]])
-                if self.world[W_HAS_PLATE] > 0 and xg[2] - pc[2] < self.world[W_PLATE_RH] + skin:
-                    d = xg - pc
-                    r = ti.sqrt(d[0] * d[0] + d[1] * d[1])
-                    R, rw = self.world[W_PLATE_R], self.world[W_PLATE_RW]
-                    rh, th = self.world[W_PLATE_RH], self.world[W_PLATE_T]
-                    phi1, g1 = _box2_sdf(r, d[2], 0.0, -th / 2, R + rw, th / 2)
-                    phi2, g2 = _box2_sdf(r, d[2], R + rw / 2, (rh - th) / 2, rw / 2, (rh + th) / 2)
-                    phi, gr = phi1, g1
-                    if phi2 < phi1:
-                        phi, gr = phi2, g2
-                    if phi < skin:
-                        er = ti.Vector([1.0, 0.0])
-                        if r > 1e-9:
-                            er = ti.Vector([d[0], d[1]]) / r
-                        n = ti.Vector([gr[0] * er[0], gr[0] * er[1], gr[1]])
-                        v = _coulomb(v, ti.Vector([0.0, 0.0, 0.0]), n.normalized(), self.world[W_PLATE_MU], 0.0)
-                if self.fork_state[row, b, FS_ACTIVE] > 0:
-                    tip = ti.Vector([self.fork_state[row, b, FS_POS + a] for a in ti.static(range(3))])
-                    d = xg - tip
-                    fskin = self.world[W_FORK_SKIN]
-                    Rm = ti.Matrix(
-                        [[self.fork_state[row, b, FS_ROT + 3 * r_ + c_] for c_ in ti.static(range(3))] for r_ in ti.static(range(3))]
-                    )
-                    pl = Rm.transpose() @ d  # node in the tip frame
-                    blo = ti.Vector([self.world[W_FORK_LO + a] for a in ti.static(range(3))]) - fskin
-                    bhi = ti.Vector([self.world[W_FORK_HI + a] for a in ti.static(range(3))]) + fskin
-                    if (pl > blo).all() and (pl < bhi).all():  # cheap rejection before the boxes
-                        phi = 1e9
-                        nl = ti.Vector([0.0, 0.0, 1.0])
-                        for bi in range(ti.cast(self.world[W_FORK_NBOX], ti.i32)):
-                            bx = self.fork_box[bi]
-                            pb, nb = _box_sdf(pl, ti.Vector([bx[0], bx[1], bx[2]]), ti.Vector([bx[3], bx[4], bx[5]]))
-                            if pb < phi:
-                                phi, nl = pb, nb
-                        if phi < fskin:
-                            vel = ti.Vector([self.fork_state[row, b, FS_VEL + a] for a in ti.static(range(3))])
-                            om = ti.Vector([self.fork_state[row, b, FS_OMEGA + a] for a in ti.static(range(3))])
-                            v_obj = vel + om.cross(d)
-                            # A blade moving along its own faces (cutting) pushes the food aside at
-                            # its speed, as a wedge of 45 deg half-angle would: without it, nodes
-                            # whose normals are perpendicular to the motion would let a thin blade
-                            # pass through the food instead of splitting it.
-                            n_w = Rm @ nl
-                            speed = v_obj.norm()
-                            vn_min = 0.0
-                            if speed > 1e-6 and ti.abs(n_w.dot(v_obj)) < 0.5 * speed:
-                                vn_min = speed
-                            v_new = _coulomb(v, v_obj, n_w, self.fork_state[row, b, FS_MU], vn_min)
-                            # impulse the node gives the fork = -(its momentum change), N s
-                            imp = -(m_counts / q_scale) * (v_new - v)
-                            so = ti.Vector([self.fork_state[row, b, FS_SENSOR + a] for a in ti.static(range(3))])
-                            mom_arm = (xg - so).cross(imp)
-                            wr = ti.Vector([imp[0], imp[1], imp[2], mom_arm[0], mom_arm[1], mom_arm[2]]) * WRENCH_SCALE
-                            self.wrench[b] += ti.cast(wr, ti.i64)
-                            v = v_new
-                # domain walls are free-slip: no motion out of the domain
-                I = ti.Vector([i, j, k])
-                nI = ti.Vector([nx, ny, nz])
-                for a in ti.static(range(3)):
-                    if (I[a] < WALL_CELLS and v[a] < 0) or (I[a] > nI[a] - 1 - WALL_CELLS and v[a] > 0):
-                        v[a] = 0.0
-            self.grid_v[b, i, j, k] = v
+        for b, bi, bj, bk in ti.ndrange(self.batch, (nx + BLOCK - 1) // BLOCK, (ny + BLOCK - 1) // BLOCK,
+                                        (nz + BLOCK - 1) // BLOCK):
+            if self.active[b, bi, bj, bk] != 0:
+                self.active[b, bi, bj, bk] = 0
+                for l in range(BLOCK * BLOCK * BLOCK):
+                    i = bi * BLOCK + l // (BLOCK * BLOCK)
+                    j = bj * BLOCK + (l // BLOCK) % BLOCK
+                    k = bk * BLOCK + l % BLOCK
+                    if i < nx and j < ny and k < nz:
+                        self._grid_node(b, i, j, k, nx, ny, nz, origin, dx, dt, gravity, q_scale, row, skin)
 
         # ---- G2P: gather velocity and affine field, advect ----------------------------
         lo = origin + 1.0 * dx
         hi = origin + (ti.Vector([nx, ny, nz]) - 2.0) * dx
         for p in range(n_particles):
             b = p // n_per_copy
+            if self.live[b] == 0:
+                continue
             Xp = (self.x[p] - origin) * inv_dx
             base = ti.cast(Xp - 0.5, ti.i32)
             fx = Xp - base
@@ -478,9 +563,13 @@ class Engine:
                 self.Jp[p] = 0.0
 
     @ti.kernel
-    def clear_grid(self):
+    def clear_grid(self, n_live: ti.i32):
+        for b in range(self.batch):
+            self.live[b] = ti.select(b < n_live, 1, 0)
         for I in ti.grouped(self.grid_p):
             self.grid_p[I] = ti.Vector([0, 0, 0, 0], ti.i64)
+        for I in ti.grouped(self.active):
+            self.active[I] = 0
 
     @ti.kernel
     def reset_wrench(self):
@@ -495,9 +584,9 @@ class Engine:
 _POOL: dict[tuple, list[Engine]] = defaultdict(list)
 
 
-def acquire(owner: object, capacity: int, grid: tuple[int, int, int], batch: int) -> Engine:
+def acquire(owner: object, capacity: int, grid: tuple[int, int, int], batch: int, parts: int = 1) -> Engine:
     """An engine with these bucket sizes for ``owner``; returned to the pool when owner dies."""
-    key = (capacity, tuple(grid), batch)
-    eng = _POOL[key].pop() if _POOL[key] else Engine(capacity, grid, batch)
+    key = (capacity, tuple(grid), batch, parts)
+    eng = _POOL[key].pop() if _POOL[key] else Engine(capacity, grid, batch, parts)
     weakref.finalize(owner, _POOL[key].append, eng)
     return eng

@@ -130,6 +130,7 @@ class Scene:
         self.fork_shape = ForkShape()
         self._fork_friction = 0.3
         self._drivers: list[ForkDriver | None] = [None] * self.batch
+        self._live = [True] * self.batch
         self._ft_period = 0.002
         self._plate_offset = np.zeros(3)
         self._eng: E.Engine | None = None
@@ -398,7 +399,9 @@ class Scene:
         n_all = self._n * self.batch
         cap = E.bucket(n_all)
         grid = tuple(E.grid_bucket(n) for n in self.n_nodes)
-        eng = E.acquire(self, cap, grid, self.batch)  # type: ignore[arg-type]
+        parts = rt.cpu_threads if rt.arch == "cpu" else 1  # see engine.Engine's `parts`
+        # copies in buckets too (1, 2, 4, 8, ...): the extra ones stay frozen and cost nothing
+        eng = E.acquire(self, cap, grid, E.batch_bucket(self.batch), parts)  # type: ignore[arg-type]
         x = np.zeros((cap, 3), np.float32)
         vol = np.zeros(cap, np.float32)
         mat = np.zeros(cap, np.int32)
@@ -421,10 +424,13 @@ class Scene:
         for i, b in enumerate(self.fork_shape.boxes):
             boxes[i, :3], boxes[i, 3:] = b.center_m, b.half_m
         eng.fork_box.from_numpy(boxes)
-        eng.fork_state.from_numpy(np.zeros((E.FORK_CHUNK, self.batch, E.FORK_STATE), np.float32))
+        eng.fork_state.from_numpy(np.zeros((E.FORK_CHUNK, eng.batch, E.FORK_STATE), np.float32))
         eng.bad.fill(E.NO_BAD)
         eng.reset_wrench()
-        eng.clear_grid()
+        eng.clear_grid(self.batch)
+        for c, alive in enumerate(self._live):
+            if not alive:
+                eng.live[c] = 0
         eng.init_particles(n_all)
         v1 = np.concatenate(self._v0)
         if np.any(v1 != 0):
@@ -454,9 +460,9 @@ class Scene:
         return self.substep_count * self._dt if self._dt is not None else 0.0
 
     def _fork_rows(self, t: float) -> np.ndarray:
-        rows = np.zeros((self.batch, E.FORK_STATE), np.float32)
+        rows = np.zeros((self._eng.batch, E.FORK_STATE), np.float32)  # type: ignore[union-attr]
         for c, d in enumerate(self._drivers):
-            if d is not None:
+            if d is not None and self._live[c]:
                 pose, v, w = d.motion(t, self._dt)  # type: ignore[arg-type]
                 rows[c] = fork_state_row(pose, v, w, self._fork_friction, True)
         return rows
@@ -467,7 +473,7 @@ class Scene:
         span = t - self._last_sample_t
         self._last_sample_t = t
         for c, d in enumerate(self._drivers):
-            if d is None:
+            if d is None or not self._live[c]:
                 continue
             f_w, m_w = imp[c, :3] / span, imp[c, 3:] / span
             Rs = d.pose(t).sensor_T[:3, :3]
@@ -486,7 +492,7 @@ class Scene:
             self._n * self.batch, self._n, *self.n_nodes,
             self.lower.astype(np.float32).tolist(), self.dx, dt,
             self.gravity.astype(np.float32).tolist(), self._q_scale, self.dx / dt,
-            self._kinds,
+            self._kinds, self.arch == "cpu",
         )
         left = int(n)
         while left > 0:
@@ -495,7 +501,7 @@ class Scene:
             m = min(left, E.FORK_CHUNK)
             if has_fork:
                 m = max(1, min(m, int(math.ceil((self._next_sample_t - self.time) / dt - 1e-9))))
-                rows = np.zeros((E.FORK_CHUNK, self.batch, E.FORK_STATE), np.float32)
+                rows = np.zeros((E.FORK_CHUNK, eng.batch, E.FORK_STATE), np.float32)
                 for j in range(m):
                     rows[j] = self._fork_rows((self.substep_count + j) * dt)
                 eng.fork_state.from_numpy(rows)
@@ -584,6 +590,30 @@ class Scene:
             return Wrench(np.zeros(0), z, z, z, np.zeros(0, int), tuple(d.events) if d else ())
         t, f, m, fw, k = zip(*rows)
         return Wrench(np.array(t), np.array(f), np.array(m), np.array(fw), np.array(k, int), tuple(d.events) if d else ())
+
+    def freeze(self, copy: int) -> None:
+        """Stop simulating copy ``copy`` (e.g. its plan is done): its particles keep their
+        state and cost nothing from now on, its fork leaves the grid, its F/T stops sampling.
+        The other copies run on unchanged (a frozen copy never touched them)."""
+        self._copy_slice(copy)
+        self._live[copy] = False
+        if self._eng is not None:
+            self._eng.live[copy] = 0
+
+    def frozen(self, copy: int) -> bool:
+        """Whether :meth:`freeze` was called for this copy."""
+        self._copy_slice(copy)
+        return not self._live[copy]
+
+    def fork_plan_time(self, copy: int = 0) -> float:
+        """Where in its plan copy ``copy``'s fork is now, s of plan time: ahead of the scene
+        clock once a phase ended on its end force; +inf once its limit force froze it; nan
+        without a fork."""
+        self._copy_slice(copy)
+        d = self._drivers[copy] if self._drivers else None
+        if d is None:
+            return float("nan")
+        return math.inf if d.faulted else d.plan_time(self.time)
 
     def fork_pose(self, copy: int = 0):
         """The fork's current :class:`~mpm.sensor.ForkPose` (None without a fork)."""

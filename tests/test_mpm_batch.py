@@ -37,3 +37,32 @@ def test_each_copy_equals_its_own_single_run_bit_for_bit():
         assert np.array_equal(batched.wrench(copy=k).force_n, single.wrench().force_n)
     x0, x1 = batched.positions(b, copy=0), batched.positions(b, copy=1)
     assert x0[:, 0].mean() > 0.002 and x1[:, 1].mean() < -0.002  # pushed along +x and -y
+
+
+def test_a_frozen_copy_keeps_its_state_and_the_others_run_on_unchanged():
+    plans = [_plan((1, 0)), _plan((0, -1))]
+    batched, b = _scene(2)
+    batched.add_fork(plans)
+    batched.run(0.05)
+    held = batched.positions(b, copy=1).copy()
+    batched.freeze(1)
+    assert batched.frozen(1) and not batched.frozen(0)
+    batched.run(0.05)
+    assert np.array_equal(batched.positions(b, copy=1), held)  # nothing moved, not even by gravity
+    n1 = len(batched.wrench(copy=1).t_s)
+    batched.run(0.01)
+    assert len(batched.wrench(copy=1).t_s) == n1  # its F/T stopped sampling
+    single, _ = _scene(1)
+    single.add_fork(plans[0])
+    single.run(0.11)
+    assert batched.substep_count == single.substep_count
+    assert np.array_equal(batched.positions(b, copy=0), single.positions(b))  # copy 0 never noticed
+
+
+def test_fork_plan_time_runs_with_the_scene_clock():
+    s, _ = _scene(1)
+    s.add_fork(_plan((1, 0)))
+    s.run(0.05)
+    assert abs(s.fork_plan_time(0) - s.time) < 1e-12
+    s2, _ = _scene(1)
+    assert np.isnan(s2.fork_plan_time(0))  # no fork
