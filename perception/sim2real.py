@@ -69,8 +69,10 @@ def _as_scene(state):
         r = (state.plate.radius_m if state.plate else 0.0) + 0.03
         lo = np.minimum(x.min(axis=0) if len(x) else c, c - [r, r, 0.02]) - 0.02
         hi = np.maximum(x.max(axis=0) if len(x) else c, c + [r, r, 0.05]) + 0.02
-        dx = max(1e-3, float(np.cbrt(state.particle_volume_m3)) * 2)
-        scene = mpm.Scene(lower=lo, upper=hi, dx=min(dx, float(np.min(hi - lo)) / 12))
+        dx = min(max(1e-3, float(np.cbrt(state.particle_volume_m3)) * 2), float(np.min(hi - lo)) / 12)
+        # the scene keeps a few wall cells free at each side: particles must lie inside them
+        wall = (mpm.engine.WALL_CELLS + 1) * dx
+        scene = mpm.Scene(lower=lo - wall, upper=hi + wall, dx=dx)
         if state.plate is not None:
             scene.add_plate(state.plate, center=tuple(c))
         if len(x):

@@ -1,17 +1,18 @@
 """Simulate every pre-acquisition candidate from the same start state, batched (REPeat "Sim").
 
 One MPM scene holds the reconstructed plate; K copies of it run together, copy k driven by
-candidate k's SkillPlan (one set of kernels, K times the particles). Candidates of similar
-duration share a batch (every copy of a batch runs as long as its longest). Only the part of each plan
-that touches food is simulated: from just before its first contact phase to a short settle
-after its last one; the free-space approach and retreat do nothing to the food. Each outcome is
+candidate k's SkillPlan (one set of kernels, K times the particles). Only what matters is
+simulated: the part of each plan that touches food (from just before its first contact phase
+to a short settle after its last one, replayed as fast as the food's quasi-static response
+allows), the items the fork can disturb (bystanders stay where they are), the part of the
+plate where it happens, and each copy only until its own window is over. Each outcome is
 rendered once, after the action (render on demand).
 """
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -19,14 +20,16 @@ import mpm
 from skills import FoodItem, Plate, SkillPlan, Phase
 
 #: Simulation settings per ``--quality``: grid spacing, particles per cell (None: each food
-#: preset's adaptive density) and how much
-#: faster than planned the fork moves in simulation (the yield-stress foods respond mostly
-#: rate-independently, and the fast setting must fit a 60 s decision on two CPU cores).
+#: preset's adaptive density), how much faster than planned the fork may move in simulation
+#: (see :func:`speedup_for`) and how long the food settles after the last contact, s.
 QUALITY = {
-    "fast": {"dx": 0.006, "particles_per_cell": 2.0, "speedup": 4.0, "settle_s": 0.15},
-    "full": {"dx": 0.004, "particles_per_cell": None, "speedup": 1.0, "settle_s": 0.4},
+    "fast": {"dx": 0.006, "particles_per_cell": 2.0, "max_speedup": 8.0, "max_speed_m_s": 0.6,
+             "max_accel_m_s2": 4.9, "settle_s": 0.05},
+    "full": {"dx": 0.004, "particles_per_cell": None, "max_speedup": 1.0, "max_speed_m_s": 0.6,
+             "max_accel_m_s2": 4.9, "settle_s": 0.2},
 }
 PRE_CONTACT_S = 0.05
+CHUNK_S = 0.02  # simulated time between checks whether every copy is done, s
 
 
 @dataclass(frozen=True)
@@ -77,9 +80,44 @@ def contact_window(plan: SkillPlan, settle_s: float) -> tuple[float, float]:
     return t0, float(plan.phases[idx[-1]].t_s[-1]) + settle_s
 
 
+def speedup_for(plan: SkillPlan, quality: str) -> float:
+    """How much faster than planned a candidate's contact window is simulated (>= 1).
+
+    The foods respond quasi-statically to the fork: their elastic wave speeds (6-18 m/s, see
+    mpm.foods) are ten or more times the fastest tip speed allowed here, and their plasticity
+    is rate-independent (Herschel-Bulkley viscosity aside), so replaying a slow push faster
+    mostly saves time steps. What replaying faster does change is inertia: accelerations
+    grow with the square of the speed-up. So the speed-up is the largest that keeps the tip's
+    peak speed <= ``max_speed_m_s`` and its peak acceleration in contact <= ``max_accel_m_s2``
+    (half of gravity: the food the fork carries or pushes is not thrown), at most
+    ``max_speedup``.
+    """
+    q = QUALITY[quality]
+    v_peak, a_peak = 0.0, 0.0
+    for p in plan.phases:
+        if not p.contact or len(p.t_s) < 2:
+            continue
+        dt = np.diff(p.t_s)
+        if np.any(dt <= 1e-9):
+            continue
+        v = np.diff(p.tip_pos_m, axis=0) / dt[:, None]
+        v_peak = max(v_peak, float(np.max(np.linalg.norm(v, axis=1))))
+        if len(v) > 1:
+            a = np.diff(v, axis=0) / (0.5 * (dt[1:] + dt[:-1]))[:, None]
+            a_peak = max(a_peak, float(np.max(np.linalg.norm(a, axis=1))))
+    s = q["max_speedup"]
+    if v_peak > 0:
+        s = min(s, q["max_speed_m_s"] / v_peak)
+    if a_peak > 0:
+        s = min(s, math.sqrt(q["max_accel_m_s2"] / a_peak))
+    return float(max(1.0, s))
+
+
 def window_plan(plan: SkillPlan, speedup: float, settle_s: float) -> tuple[SkillPlan, float]:
-    """The plan cut to its contact window, re-timed from 0 and sped up; and its duration, s."""
-    t0, t1 = contact_window(plan, settle_s)
+    """The plan cut to its contact window, re-timed from 0 and sped up, then ``settle_s`` of
+    simulated time for the food to come to rest; and the window's simulated duration, s."""
+    t0, t_end = contact_window(plan, 0.0)
+    t1 = t_end + settle_s * speedup
     phases = []
     for p in plan.phases:
         keep = (p.t_s >= t0 - 1e-9) & (p.t_s <= t1 + 1e-9)
@@ -88,7 +126,7 @@ def window_plan(plan: SkillPlan, speedup: float, settle_s: float) -> tuple[Skill
         phases.append(Phase(p.name, (p.t_s[keep] - t0) / speedup, p.tip_pos_m[keep], p.tip_quat[keep],
                             p.pitch_rad[keep], p.roll_rad[keep], p.limit_force_n, p.end_force_n, p.contact))
     out = SkillPlan(plan.skill, tuple(phases), plan.params, plan.plate, plan.food)
-    return out, (t1 - t0) / speedup
+    return out, (t_end - t0) / speedup + settle_s
 
 
 def rim_top(plate: Plate) -> float:
@@ -96,18 +134,84 @@ def rim_top(plate: Plate) -> float:
     return plate.rim_height_m + 0.01
 
 
+#: How far beyond the fork's path (the tip's xy box, widened by the fork head and the pushed
+#: item's own size) a bystander item must stay to be left out of a candidate's simulation, m.
+REACH_MARGIN_M = 0.015
+FORK_HALF_WIDTH_M = 0.02  # the tines' half span plus the neck, m (mpm's FLAIR fork shape)
+
+
+def _food_size(plan: SkillPlan) -> float:
+    """Largest horizontal extent of the food the plan was made for, m (0 if unknown)."""
+    return float(max((plan.food or {}).get("extent_m", [0.0])))
+
+
+def _box(xy: np.ndarray, grow: float) -> np.ndarray:
+    return np.concatenate([xy.min(axis=0) - grow, xy.max(axis=0) + grow])
+
+
+def _overlap(a: np.ndarray, b: np.ndarray) -> bool:
+    return bool(np.all(a[:2] <= b[2:]) and np.all(b[:2] <= a[2:]))
+
+
+def reach(items: list[SimItem], plan: SkillPlan) -> tuple[int, ...]:
+    """Indices of the items a candidate can disturb: the food it was made for, any item near
+    the fork's path or near where that food can be carried (its footprint moved along with the
+    fork, at most), and (transitively) any item touching those.
+
+    An item outside every reach is a bystander: the fork and the moving food never come near
+    it, so simulating it changes nothing but the cost (and its stiffness may set the time step
+    of the whole scene). Bystanders stay where they are in the outcome.
+    """
+    tip = plan.stacked()["tip_pos_m"][:, :2]
+    boxes = [_box(s.positions_m[:, :2], 0.0) for s in items]
+    zones = [_box(tip, FORK_HALF_WIDTH_M)]
+    target = _target(items, plan)
+    if target is not None:
+        contact = [p for p in plan.phases if p.contact]
+        start = (contact[0] if contact else plan.phases[0]).tip_pos_m[0, :2]
+        d = tip - start
+        zones.append(boxes[target] + np.concatenate([d.min(axis=0), d.max(axis=0)]))
+    inside = {k for k, b in enumerate(boxes) if any(_overlap(b, _grow(z, REACH_MARGIN_M)) for z in zones)}
+    if target is not None:
+        inside.add(target)
+    grown = True
+    while grown:  # an item pressed against a reached one can be moved by it
+        grown = False
+        for k, b in enumerate(boxes):
+            if k not in inside and any(_overlap(_grow(b, REACH_MARGIN_M), boxes[j]) for j in inside):
+                inside.add(k)
+                grown = True
+    return tuple(sorted(inside))
+
+
+def _grow(box: np.ndarray, by: float) -> np.ndarray:
+    return box + np.array([-by, -by, by, by])
+
+
+def _target(items: list[SimItem], plan: SkillPlan) -> int | None:
+    """The item the plan was made for: the one whose centroid is nearest the plan's food."""
+    if not plan.food or "centroid_m" not in plan.food or not items:
+        return None
+    c = np.asarray(plan.food["centroid_m"], dtype=float)[:2]
+    return int(np.argmin([np.linalg.norm(s.positions_m[:, :2].mean(axis=0) - c) for s in items]))
+
+
 def build_scene(items: list[SimItem], plate: Plate, quality: str, arch: str, batch: int, seed: int = 0,
-                top_m: float = 0.08):
+                top_m: float = 0.08, xy_box: np.ndarray | None = None):
     """An MPM scene of the plate with the items' particles (plate frame = scene frame).
 
-    ``top_m`` is the highest point anything reaches (food or fork), m: the grid pass dominates
-    these small scenes, so the domain ends just above it.
+    ``top_m`` is the highest point anything reaches (food or fork), m; ``xy_box`` (x0, y0, x1,
+    y1), m, limits the domain to the part of the plate where something happens (default: the
+    whole plate). Both keep the grid small.
     """
     q = QUALITY[quality]
     pad = 5 * q["dx"]  # the engine keeps a few wall cells free at each side
     r = plate.radius_m + 0.012 + pad
-    scene = mpm.Scene(lower=(-r, -r, -0.006 - pad), upper=(r, r, top_m + pad), dx=q["dx"], arch=arch, seed=seed,
-                      batch=batch)
+    lo, hi = np.array([-r, -r]), np.array([r, r])
+    if xy_box is not None:
+        lo, hi = np.maximum(lo, np.asarray(xy_box[:2]) - pad), np.minimum(hi, np.asarray(xy_box[2:]) + pad)
+    scene = mpm.Scene(lower=(lo[0], lo[1], -0.006 - pad), upper=(hi[0], hi[1], top_m + pad), dx=q["dx"], arch=arch,
+                      seed=seed, batch=batch)
     # A thin SDF plate leaks particles at coarse grids: make it (and its rim) >= 2 cells thick.
     scene.add_plate(Plate(plate.radius_m, plate.rim_height_m), rim_width_m=max(0.008, 2 * q["dx"]),
                     thickness_m=max(0.004, 2 * q["dx"]))
@@ -123,59 +227,100 @@ def build_scene(items: list[SimItem], plate: Plate, quality: str, arch: str, bat
     return scene, bodies
 
 
-def group_by_duration(durations: dict[str, float], ratio: float = 0.5) -> list[list[str]]:
-    """Batches of candidates with similar simulated durations (longest first): every copy of a
-    batch runs as long as its longest, so a 0.2 s cut should not ride along a 1 s push."""
-    order = sorted(durations, key=lambda a: -durations[a])
-    groups: list[list[str]] = []
-    for a in order:
-        if groups and durations[a] >= ratio * durations[groups[-1][0]]:
-            groups[-1].append(a)
-        else:
-            groups.append([a])
-    return groups
-
-
 def simulate_candidates(items: list[SimItem], plate: Plate, plans: dict[str, SkillPlan], camera: "mpm.Camera",
                         quality: str = "fast", arch: str = "auto", seed: int = 0) -> list[SimOutcome]:
     """Run the candidate plans from the same start state, batched, and render each outcome once.
 
-    Candidates of similar duration share one batched scene (see :func:`group_by_duration`).
-    Returns one SimOutcome per plan, in the order of ``plans``. A diverged simulation drops the
-    candidates of its batch with the reason; the caller keeps the others.
+    All candidates run as copies of one scene holding the items any of them can disturb (see
+    :func:`reach`), cropped to where they act; a copy is frozen as soon as its own window is
+    over, so a short cut costs no more next to a long push than alone. Returns one SimOutcome
+    per plan, in the order of ``plans``, with every item's particles (bystanders where they
+    were). A diverged simulation drops the candidates with the reason; the caller goes on.
     """
     if quality not in QUALITY:
         raise ValueError(f"quality = {quality!r}; allowed: {', '.join(QUALITY)}")
     q = QUALITY[quality]
-    windowed = {a: window_plan(p, q["speedup"], q["settle_s"]) for a, p in plans.items()}
-    out: dict[str, SimOutcome] = {}
-    for group in group_by_duration({a: d for a, (_, d) in windowed.items()}):
-        for o in _simulate_batch(items, plate, {a: windowed[a] for a in group}, camera, quality, arch, seed):
-            out[o.action] = o
+    # the scene's default particle volume, made explicit: the renderer sizes splats from it
+    items = [s if s.particle_volume_m3 else replace(s, particle_volume_m3=(q["dx"] / 2) ** 3) for s in items]
+    windowed = {a: window_plan(p, speedup_for(p, quality), q["settle_s"]) for a, p in plans.items()}
+    sel = tuple(sorted(set().union(*(reach(items, w) for w, _ in windowed.values())))) if windowed else ()
+    if not sel:  # the fork touches nothing: every outcome is the start state
+        return [_unchanged(items, a, camera, plate) for a in plans]
+    out = {o.action: o for o in _simulate_batch(items, sel, plate, windowed, camera, quality, arch, seed)}
     return [out[a] for a in plans]
 
 
-def _simulate_batch(items, plate, windowed, camera, quality, arch, seed) -> list[SimOutcome]:
+def _slices(items: list[SimItem]) -> tuple[slice, ...]:
+    ends = np.cumsum([0] + [len(s.positions_m) for s in items])
+    return tuple(slice(int(a), int(b)) for a, b in zip(ends[:-1], ends[1:]))
+
+
+def _render(positions_m: np.ndarray, items: list[SimItem], camera, plate: Plate):
+    """RGB and depth of every item's particles on the plate (bystanders included)."""
+    from perception.sim2real import SceneState, sim2real
+
+    col = np.concatenate([s.colors for s in items])
+    spacing = np.concatenate([np.full(len(s.positions_m), np.cbrt(s.particle_volume_m3)) for s in items])
+    o = sim2real(SceneState(positions_m, col, float(np.mean(spacing)) ** 3, plate), camera)
+    return o.rgb, o.depth
+
+
+def _unchanged(items, action, camera, plate) -> SimOutcome:
+    pos = np.concatenate([s.positions_m for s in items])
+    rgb, depth = _render(pos, items, camera, plate)
+    return SimOutcome(action, pos, _slices(items), rgb, depth)
+
+
+def _simulate_batch(items, sel, plate, windowed, camera, quality, arch, seed) -> list[SimOutcome]:
     actions = list(windowed)
+    sim = [items[k] for k in sel]
     duration = max(d for _, d in windowed.values())
     # Highest food or fork-tip point, plus room for the fork head above the tip and for splashes.
-    top = max([float(np.max(s.positions_m[:, 2])) for s in items] +
+    top = max([float(np.max(s.positions_m[:, 2])) for s in sim] +
               [float(np.max(w.stacked()["tip_pos_m"][:, 2])) for w, _ in windowed.values()]) + 0.03
-    scene, bodies = build_scene(items, plate, quality, arch, batch=len(actions), seed=seed, top_m=max(top, rim_top(plate)))
-    scene.add_fork([windowed[a][0] for a in actions], start_s=0.0)
-    t0 = time.perf_counter()
-    try:
-        scene.run(duration)
-    except mpm.SimulationDiverged as e:
-        share = (time.perf_counter() - t0) / len(actions)
-        return [SimOutcome(a, None, (), None, None, sim_time_s=share, error=f"simulation diverged: {e}") for a in actions]
-    share = (time.perf_counter() - t0) / len(actions)
-    slices = tuple(b.slice for b in bodies)
+    # Sideways: the simulated items and the fork paths, with room for the pushed food ahead of
+    # the fork (an item pushed out of the domain is reported as diverged, never lost silently).
+    push = max(_food_size(w) for w, _ in windowed.values())
+    xy = np.concatenate([s.positions_m[:, :2] for s in sim] + [w.stacked()["tip_pos_m"][:, :2] for w, _ in windowed.values()])
+    box = _box(xy, FORK_HALF_WIDTH_M + push + REACH_MARGIN_M)
+    scene, bodies = build_scene(sim, plate, quality, arch, batch=len(actions), seed=seed,
+                                top_m=max(top, rim_top(plate)), xy_box=box)
+    plans = [windowed[a][0] for a in actions]
+    scene.add_fork(plans, start_s=0.0)
+    ends = [windowed[a][1] for a in actions]  # window plan time = scene time until a stop re-bases it
+    spent = [0.0] * len(actions)  # wall time while each copy was live, shared among the live
+    errors: dict[int, str] = {}
+    # Each copy runs until its fork has played its window; a push that meets the wall early
+    # ends its phase there (the stop re-bases the plan), so it finishes early too. A copy that
+    # diverges is frozen with the reason; the others go on (their grids are their own).
+    while True:
+        for k in range(len(actions)):
+            if not scene.frozen(k) and (scene.fork_plan_time(k) >= ends[k] or scene.time >= duration):
+                scene.freeze(k)
+        live = [k for k in range(len(actions)) if not scene.frozen(k)]
+        if not live:
+            break
+        t = time.perf_counter()
+        try:
+            scene.run(CHUNK_S)
+        except mpm.SimulationDiverged as e:
+            errors[e.copy] = f"simulation diverged: {e}"
+            scene.freeze(e.copy)
+        for k in live:
+            spent[k] += (time.perf_counter() - t) / len(live)
     out = []
     for k, a in enumerate(actions):
-        rgb, depth = scene.render(camera, copy=k)
+        if k in errors:
+            out.append(SimOutcome(a, None, (), None, None, sim_time_s=spent[k], error=errors[k]))
+            continue
+        moved = scene.positions(copy=k)
+        pos = [s.positions_m for s in items]
+        for j, b in zip(sel, bodies):
+            pos[j] = moved[b.slice]
+        pos = np.concatenate(pos)
+        rgb, depth = _render(pos, items, camera, plate)
         w = scene.wrench(copy=k)
         fmag = np.linalg.norm(np.asarray(w.force_n), axis=1) if len(w.t_s) else np.zeros(1)
         stops = tuple(e.phase for e in w.events if e.kind == "end_force")
-        out.append(SimOutcome(a, scene.positions(copy=k), slices, rgb, depth, stops, float(np.max(fmag)), share))
+        out.append(SimOutcome(a, pos, _slices(items), rgb, depth, stops, float(np.max(fmag)), spent[k]))
     return out

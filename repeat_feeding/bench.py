@@ -1,0 +1,84 @@
+"""Benchmark: the whole REPeat decision for a medium plate, stage by stage.
+
+    python -m repeat_feeding.bench [--plate plate_08] [--quality fast] [--arch cpu] [--json]
+
+Target (issue 7): <= 60 s at ``--quality fast`` on a 2-core CPU for a medium plate (three
+items, all six candidates simulated for the item that needs them: plate_08's tofu); <= 10 s at
+``--quality full`` where a CUDA GPU is present.
+
+The run is done twice in one process: the first pays Taichi's kernel front-end and loads (or,
+on a fresh machine, compiles) the kernels; the second is what every later decision costs. Both
+are reported.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+
+TARGET_S = {"fast": 60.0, "full": 10.0}
+
+
+def run(plate: str = "plate_08", quality: str = "fast", arch: str = "cpu") -> dict:
+    import perception
+
+    from .pipeline import LoopConfig, run_plate
+
+    obs, _ = perception.synthetic.load_plate(plate)
+    cfg = LoopConfig(quality=quality, arch=arch)
+    runs = []
+    for label in ("first (loads kernels)", "warm"):
+        t0 = time.perf_counter()
+        res = run_plate(obs, cfg)
+        wall = time.perf_counter() - t0
+        items = [{
+            "food": r.item.food_class,
+            "best_before": round(r.decision.success_before, 3),
+            "best_after": round(r.decision.success_after, 3),
+            "simulated": r.decision.simulated,
+            "steps": [s.skill for s in r.decision.steps],
+            "candidates": {c.action: {"best": round(c.best, 3), "sim_time_s": round(c.sim_time_s, 2),
+                                      "error": c.error} for c in r.decision.candidates},
+        } for r in res.items]
+        runs.append({"run": label, "wall_s": round(wall, 2),
+                     "stages_s": {k: round(v, 2) for k, v in res.timings_s.items()}, "items": items})
+    from mpm import runtime
+
+    rt = runtime.current()
+    return {
+        "plate": plate, "quality": quality, "arch": rt.arch if rt else arch,
+        "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, {platform.processor() or platform.platform()}",
+        "target_s": TARGET_S[quality], "runs": runs,
+        "met": runs[-1]["wall_s"] <= TARGET_S[quality],
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m repeat_feeding.bench", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--plate", default="plate_08", help="synthetic plate (default plate_08: three items, one simulated)")
+    ap.add_argument("--quality", choices=("fast", "full"), default="fast")
+    ap.add_argument("--arch", choices=("auto", "cpu", "gpu"), default="cpu")
+    ap.add_argument("--json", action="store_true", help="print the result as JSON")
+    args = ap.parse_args(argv)
+    out = run(args.plate, args.quality, args.arch)
+    if args.json:
+        print(json.dumps(out, indent=2))
+        return 0
+    print(f"REPeat decision on {out['plate']} at --quality {out['quality']} ({out['arch']}; {out['machine']})")
+    for r in out["runs"]:
+        stages = ", ".join(f"{k} {v:.1f} s" for k, v in r["stages_s"].items())
+        print(f"  {r['run']}: {r['wall_s']:.1f} s  ({stages})")
+    for it in out["runs"][-1]["items"]:
+        line = f"  {it['food']}: {it['best_before']:.2f} -> {it['best_after']:.2f}  {' + '.join(it['steps'])}"
+        if it["simulated"]:
+            line += "  [" + ", ".join(f"{a} {c['best']:.2f} ({c['sim_time_s']:.1f} s)" for a, c in it["candidates"].items()) + "]"
+        print(line)
+    print(f"target {out['target_s']:.0f} s: {'met' if out['met'] else 'NOT met'} (warm run)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
