@@ -333,25 +333,6 @@ class Engine:
             v = ti.Vector([ti.cast(g[0], ti.f32), ti.cast(g[1], ti.f32), ti.cast(g[2], ti.f32)]) / m_counts
             v += dt * gravity
             xg = origin + ti.Vector([i, j, k]) * dx
-            if self.world[W_HAS_GROUND] > 0 and xg[2] < self.world[W_GROUND_Z] + skin:
-                v = _coulomb(v, ti.Vector([0.0, 0.0, 0.0]), ti.Vector([0.0, 0.0, 1.0]), self.world[W_GROUND_MU], 0.0)
-            pc = ti.Vector([self.world[W_PLATE_C], self.world[W_PLATE_C + 1], self.world[W_PLATE_C + 2]])
-            if self.world[W_HAS_PLATE] > 0 and xg[2] - pc[2] < self.world[W_PLATE_RH] + skin:
-                d = xg - pc
-                r = ti.sqrt(d[0] * d[0] + d[1] * d[1])
-                R, rw = self.world[W_PLATE_R], self.world[W_PLATE_RW]
-                rh, th = self.world[W_PLATE_RH], self.world[W_PLATE_T]
-                phi1, g1 = _box2_sdf(r, d[2], 0.0, -th / 2, R + rw, th / 2)
-                phi2, g2 = _box2_sdf(r, d[2], R + rw / 2, (rh - th) / 2, rw / 2, (rh + th) / 2)
-                phi, gr = phi1, g1
-                if phi2 < phi1:
-                    phi, gr = phi2, g2
-                if phi < skin:
-                    er = ti.Vector([1.0, 0.0])
-                    if r > 1e-9:
-                        er = ti.Vector([d[0], d[1]]) / r
-                    n = ti.Vector([gr[0] * er[0], gr[0] * er[1], gr[1]])
-                    v = _coulomb(v, ti.Vector([0.0, 0.0, 0.0]), n.normalized(), self.world[W_PLATE_MU], 0.0)
             if self.fork_state[row, b, FS_ACTIVE] > 0:
                 tip = ti.Vector([self.fork_state[row, b, FS_POS + a] for a in ti.static(range(3))])
                 d = xg - tip
@@ -391,6 +372,27 @@ class Engine:
                         wr = ti.Vector([imp[0], imp[1], imp[2], mom_arm[0], mom_arm[1], mom_arm[2]]) * WRENCH_SCALE
                         self.wrench[b] += ti.cast(wr, ti.i64)
                         v = v_new
+            # The fork first, then the plate and the ground: the food between the fork and a
+            # rigid surface must not be pressed through it (the fork feels it as a hard stop).
+            if self.world[W_HAS_GROUND] > 0 and xg[2] < self.world[W_GROUND_Z] + skin:
+                v = _coulomb(v, ti.Vector([0.0, 0.0, 0.0]), ti.Vector([0.0, 0.0, 1.0]), self.world[W_GROUND_MU], 0.0)
+            pc = ti.Vector([self.world[W_PLATE_C], self.world[W_PLATE_C + 1], self.world[W_PLATE_C + 2]])
+            if self.world[W_HAS_PLATE] > 0 and xg[2] - pc[2] < self.world[W_PLATE_RH] + skin:
+                d = xg - pc
+                r = ti.sqrt(d[0] * d[0] + d[1] * d[1])
+                R, rw = self.world[W_PLATE_R], self.world[W_PLATE_RW]
+                rh, th = self.world[W_PLATE_RH], self.world[W_PLATE_T]
+                phi1, g1 = _box2_sdf(r, d[2], 0.0, -th / 2, R + rw, th / 2)
+                phi2, g2 = _box2_sdf(r, d[2], R + rw / 2, (rh - th) / 2, rw / 2, (rh + th) / 2)
+                phi, gr = phi1, g1
+                if phi2 < phi1:
+                    phi, gr = phi2, g2
+                if phi < skin:
+                    er = ti.Vector([1.0, 0.0])
+                    if r > 1e-9:
+                        er = ti.Vector([d[0], d[1]]) / r
+                    n = ti.Vector([gr[0] * er[0], gr[0] * er[1], gr[1]])
+                    v = _coulomb(v, ti.Vector([0.0, 0.0, 0.0]), n.normalized(), self.world[W_PLATE_MU], 0.0)
             # domain walls are free-slip: no motion out of the domain
             I = ti.Vector([i, j, k])
             nI = ti.Vector([nx, ny, nz])

@@ -147,7 +147,9 @@ class Cut(Skill):
 
     Parameters:
         point_xy: a point on the cut line, m (default: ``piece_length_m`` in from the item's end
-            nearest the robot, FLAIR's "85 px from the end nearest the robot", or the middle of
+            with more room to the rim, so that the flick has somewhere to put the piece; when
+            both ends have about as much room (within 5 mm), the end nearest the robot, FLAIR's
+            "85 px from the end nearest the robot"; the middle of
             an item shorter than two pieces).
         line_angle_rad: direction of the cut line (default: perpendicular to the major axis).
         blade_reach_m: how far along the line the tip goes past the point (default: the item's
@@ -186,6 +188,11 @@ class Cut(Skill):
         m = food.major_axis[:2]
         L, W = food.extent_m
         near = m if float(m @ toward_robot(plate)) > 0 else -m
+        # An end against the rim leaves the flick nowhere to go (in simulation the piece went
+        # over the rim): prefer the end with clearly more room.
+        room = [plate.radius_m - float(np.linalg.norm(food.xy + e * L / 2)) for e in (near, -near)]
+        if room[1] > room[0] + 0.005:
+            near = -near
         if L < 2 * piece_length_m:
             p = food.xy
         else:
@@ -216,6 +223,9 @@ class Cut(Skill):
         b.move("approach", [above], 0.06, APPROACH_LIMIT_N, angular_speed_rad_s=0.8)
         b.move("cut", [bottom], self.cut_speed_m_s, CONTACT_LIMIT_N, contact=True)
         n = np.array([-line[1], line[0], 0.0])  # across the cut line: the flick direction
+        out = np.asarray(self.point_xy) - food.xy
+        if float(n[:2] @ out) < 0 and float(np.linalg.norm(out)) > 1e-6:
+            n = -n  # move the piece away from the rest of the item, which separates them
         flick_xy = b.key.pos[:2] + n[:2] * self.flick_m
         flicked = b.key.moved(roll=math.pi / 2 + self.tilt_rad).over_plate(flick_xy[0], flick_xy[1], PLATE_CLEARANCE_M + 0.002)
         b.move("flick", [flicked], 0.05, CONTACT_LIMIT_N, contact=True, angular_speed_rad_s=0.8)

@@ -142,3 +142,23 @@ def test_flip_turns_a_banana_slice_from_its_side_onto_a_face():
     p = s.positions(b)
     assert abs(face_normal(p)[2]) > 0.95  # lies on a flat face now
     assert p[:, 2].max() < T + 0.006  # and is as low as its thickness
+
+
+def test_food_pressed_by_the_fork_into_the_plate_stays_on_it_and_the_fork_feels_it():
+    """The plate wins over the fork: a stroke that ends at the plate surface (the cut's) pins
+    the food against it instead of driving particles through the thin plate."""
+    plate = skills.Plate(radius_m=0.045, rim_height_m=0.015)
+    s = mpm.Scene(lower=(-0.05, -0.05, -0.03), upper=(0.05, 0.05, 0.05), dx=0.006)
+    b = s.add_food(mpm.foods.get("tofu"), (-0.012, -0.012, 0.0005), (0.012, 0.012, 0.0125))
+    s.add_plate(plate, friction=0.5, thickness_m=0.012)
+    plan = skills.SkillPlan("press", (
+        _phase("press", [0.0, 0.1, 0.25], [[0, 0, 0.03], [0, 0, 0.001], [0, 0, 0.001]], DOWN_FACING_X, contact=True),
+    ), plate=plate)
+    s.add_fork(plan, friction=0.3)
+    s.run(0.25)
+    z = s.positions(b)[:, 2]
+    # nothing pressed through the plate surface (with the fork applied last, particles sank 2.5 mm)
+    assert z.min() > -0.25 * s.dx
+    w = s.wrench()
+    late = w.t_s > 0.15
+    assert np.median(w.force_world_n[late, 2]) > 0.1  # the pinned food pushes back up on the fork, N

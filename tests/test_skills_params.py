@@ -94,6 +94,23 @@ def test_cut_line_crosses_major_axis_and_leaves_a_bite_sized_piece():
     assert abs(R[2, 0]) > 0.95
 
 
+def test_cut_takes_the_end_with_room_and_flicks_the_piece_away_from_the_rest():
+    # The end nearest the robot (-x) is against the rim: the piece is cut off the open end and
+    # the flick moves it away from the rest of the item (into the open, not over the rim).
+    food = skills.FoodItem("tofu", (-0.06, 0.0, 0.0), 0.0, (0.09, 0.03), 0.02, 5e-5, "wall", bite_sized=False)
+    c = skills.Cut.for_food(food, PLATE)
+    assert c.point_xy[0] == pytest.approx(-0.06 + 0.045 - 0.025)
+    plan = c.plan(food, PLATE)
+    flick = plan.phases[2]
+    assert flick.tip_pos_m[-1, 0] - flick.tip_pos_m[0, 0] > 0.015  # toward +x: away from the block
+    # Mirrored: the open end is the robot's end: FLAIR's choice, flicked toward -x.
+    food2 = skills.FoodItem("tofu", (0.06, 0.0, 0.0), 0.0, (0.09, 0.03), 0.02, 5e-5, "wall", bite_sized=False)
+    c2 = skills.Cut.for_food(food2, PLATE)
+    assert c2.point_xy[0] == pytest.approx(0.06 - 0.045 + 0.025)
+    f2 = c2.plan(food2, PLATE).phases[2]
+    assert f2.tip_pos_m[-1, 0] - f2.tip_pos_m[0, 0] < -0.015
+
+
 def test_flip_tines_parallel_to_major_axis_and_sweep_perpendicular_and_up():
     food = skills.FoodItem("banana", (0.02, 0.0, 0.0), 0.5, (0.03, 0.012), 0.03, 1e-5, resting="on_side")
     plan = skills.Flip.for_food(food, PLATE).plan(food, PLATE)
