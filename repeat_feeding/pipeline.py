@@ -21,8 +21,9 @@ from .decision import ACQUISITION_ACTIONS, PRE_ACQUISITION_ACTIONS, Candidate, D
 from .simulate import QUALITY, SimItem, SimOutcome, simulate_candidates
 
 PLAN_SCHEMA_VERSION = 1
-#: A re-segmented outcome instance belongs to the target item when its centroid lies within
-#: this distance of the target's simulated particles (a cut makes two pieces nearby), m.
+#: A re-segmented outcome instance belongs to the target item when it is of the target's food
+#: class and its centroid lies within this distance of the target's simulated particles (a cut
+#: makes two pieces nearby), m.
 MATCH_RADIUS_M = 0.04
 
 
@@ -244,7 +245,10 @@ def _simulate_item(observation, content, index: int, actions, plate: Plate, conf
             cands.append(Candidate(o.action, None, o.sim_time_s, "no food found in the simulated outcome"))
             continue
         content2 = real2sim(obs2, inst2, plate=plate, make_particles=False)
-        near = [k for k, it in enumerate(content2.food_items) if np.linalg.norm(it.xy - target) < MATCH_RADIUS_M]
+        # The target's own food near where its particles went (a cut makes two pieces nearby);
+        # a neighbour torn by the same stroke is not the target, however acquirable it looks.
+        near = [k for k, it in enumerate(content2.food_items)
+                if it.food_class == item.food_class and np.linalg.norm(it.xy - target) < MATCH_RADIUS_M]
         if not near:
             cands.append(Candidate(o.action, None, o.sim_time_s, "the item was not found again in the outcome"))
             continue

@@ -89,3 +89,36 @@ def test_bad_config_values_are_named():
         LoopConfig(quality="ultra")
     with pytest.raises(ValueError, match="unknown candidates"):
         LoopConfig(candidates=("juggle",))
+
+
+def test_a_neighbour_moved_onto_the_target_is_not_taken_for_it(monkeypatch):
+    """Stub physics: the candidate removes the target and leaves a neighbour of another food
+    where the target was. Whatever that neighbour predicts, it is not the target."""
+    obs, truth = perception.synthetic.load_plate("plate_02")
+    from perception.sim2real import SceneState, sim2real
+
+    def fake_simulate(items, plate, plans, camera, quality, arch, seed):
+        target = next(iter(plans.values())).food["centroid_m"]
+        k = int(np.argmin([np.linalg.norm(s.positions_m[:, :2].mean(0) - target[:2]) for s in items]))
+        j = (k + 1) % len(items)
+        moved = [s.positions_m.copy() for s in items]
+        moved[j] = moved[j] - moved[j].mean(0) + np.r_[target[:2], moved[j].mean(0)[2]]  # onto the target's place
+        moved[k] = moved[k][:0]  # the target is gone
+        pos = np.concatenate(moved)
+        col = np.concatenate([s.colors[: len(m)] for s, m in zip(items, moved)])
+        ends = np.cumsum([0] + [len(m) for m in moved])
+        slices = tuple(slice(int(a), int(b)) for a, b in zip(ends[:-1], ends[1:]))
+        o = sim2real(SceneState(pos, col, float(items[0].particle_volume_m3), plate), camera)
+        # the target's slice is empty: point the loop at where it was through a one-particle stand-in
+        pos = np.concatenate([pos, np.array([[target[0], target[1], 0.0]])])
+        slices = tuple(slice(len(pos) - 1, len(pos)) if i == k else s for i, s in enumerate(slices))
+        return [SimOutcome(a, pos, slices, o.rgb, o.depth, sim_time_s=0.1) for a in plans]
+
+    monkeypatch.setattr(pipeline, "simulate_candidates", fake_simulate)
+    res = run_plate(obs, LoopConfig(threshold=0.999, arch="cpu", candidates=("push_pos_x",)))
+    simulated = [r for r in res.items if r.decision.simulated]
+    assert simulated
+    for r in simulated:
+        (c,) = r.decision.candidates
+        assert c.success is None and "not found again" in c.error
+        assert [s.purpose for s in r.decision.steps] == ["acquisition"]
