@@ -83,8 +83,11 @@ class Push(Skill):
         if np.linalg.norm(start) > r_max:
             start = start * (r_max / np.linalg.norm(start))
         lead = rim_distance(food.xy, d, plate) - h  # leading edge -> rim
+        gap = max(0.0, float((food.xy - start) @ d) - h)  # the fork travels this before it touches
         tip_room = rim_distance(start, d, plate) - RIM_MARGIN_M
-        dist = float(np.clip(min(lead + 0.005, tip_room), 0.01, 0.3))
+        # Far enough to carry the leading edge 5 mm into the rim: the F/T stop (end_force_n)
+        # ends the push where the food meets the wall (it used to stop 7 mm short of it).
+        dist = float(np.clip(min(gap + lead + 0.005, tip_room), 0.01, 0.3))
         return cls(start_xy=tuple(start), distance_m=dist)
 
     def plan(self, food: FoodItem, plate: Plate) -> SkillPlan:

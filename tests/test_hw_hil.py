@@ -59,7 +59,7 @@ def test_same_wall_with_a_recorded_wrench_series(push, nominal):
     robot, plan, traj = push
     wall, mj = nominal
     series = synthesize_wall_push_series(robot, traj, plan, wall)
-    rec = run_once(robot, plan, traj, ft_source=series, max_duration_s=6.0)
+    rec = run_once(robot, plan, traj, ft_source=series, max_duration_s=12.0)
     assert [p["phase_name"] for p in rec.result.phase_stops] == ["push"]
     assert not rec.result.safety_stops
     x_mj, x_rec = mj.tip_at_phase_stop_m[0][0], rec.tip_at_phase_stop_m[0][0]

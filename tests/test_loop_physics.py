@@ -129,7 +129,7 @@ def test_flip_wins_for_a_banana_slice_on_its_side():
     """A banana slice (3 cm across, 1 cm thick) standing on its rim in the middle of the plate:
     on its side and isolated, skewer 0.30 and scoop 0.40 in the prior.
 
-    Candidates: the two pushes in the slice's plane (+-x) and flip. With all six, flip does not
+    Candidates: the push in the slice's plane toward -x and flip. With all six, flip does not
     win, and not by a fault. A push across the slice's face tips it over against the rim (here
     +y does; -y leaves it standing at the rim, and from other places on the plate both tip it):
     leaning on the rim it is no longer taller than 1.2 x its width, so real2sim calls it flat,
@@ -137,13 +137,15 @@ def test_flip_wins_for_a_banana_slice_on_its_side():
     a wall +0.02 for a flat slice). Cut halves it into two half-slices that fall flat: 0.82 here,
     where they lie within 10 mm of each other, 0.80 at the other places tried (a tie, which cut
     wins by coming first). Those candidates lay the slice down as well, so comparing them with
-    flip asks nothing about orientation. The in-plane pushes move the slice to the rim still
-    standing (on its side at a wall: scoop 0.55): against them flip has to win by turning the
-    slice over, and the physics has to show that it does.
+    flip asks nothing about orientation. Since pushes carry the food all the way into the rim
+    (the F/T stop ends them there), the in-plane push toward +x presses the slice against the
+    rim until it tips over as well (0.82). The one toward -x moves it to the rim still standing
+    (on its side at a wall: scoop 0.55): against it flip has to win by turning the slice over,
+    and the physics has to show that it does.
     """
     pos = _slice_on_its_side((0.0, 0.0), radius_m=0.015, thickness_m=0.01)
     obs = _observe("banana", pos, center_m=(0.0, 0.0), radius_m=0.015)
-    res = run_plate(obs, LoopConfig(arch="cpu", quality="fast", candidates=("push_pos_x", "push_neg_x", "flip")),
+    res = run_plate(obs, LoopConfig(arch="cpu", quality="fast", candidates=("push_neg_x", "flip")),
                     plate=PLATE)
     (r,) = res.items
     assert (r.item.food_class, r.item.environment, r.item.bite_sized) == ("banana", "isolated", True)
@@ -153,7 +155,7 @@ def test_flip_wins_for_a_banana_slice_on_its_side():
     assert [s.skill for s in d.steps] == ["flip", "skewer"], [(c.action, c.best) for c in d.candidates]
     assert r.outcome_items["flip"].resting == "flat"
     assert d.success_after == pytest.approx(0.80) and d.success_after > d.success_before
-    for push in ("push_pos_x", "push_neg_x"):  # at the rim, still standing
+    for push in ("push_neg_x",):  # at the rim, still standing
         assert (r.outcome_items[push].environment, r.outcome_items[push].resting) == ("wall", "on_side")
 
     def thinnest_axis(p):
@@ -163,5 +165,5 @@ def test_flip_wins_for_a_banana_slice_on_its_side():
     # the particles agree with the re-segmented images: after the flip the slice's thin axis is
     # vertical (it lies on a face), after a push it is still horizontal (it stands)
     assert abs(thinnest_axis(_target_particles(r, "flip"))[2]) > 0.9
-    assert abs(thinnest_axis(_target_particles(r, "push_pos_x"))[2]) < 0.3
+    assert abs(thinnest_axis(_target_particles(r, "push_neg_x"))[2]) < 0.3
     _assert_chosen_skills_validated(res)

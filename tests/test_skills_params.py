@@ -77,6 +77,14 @@ def test_push_runs_along_its_axis_and_ends_on_force(name, direction):
     start = plan.phases[0].tip_pos_m[-1, :2]
     assert (start - food.xy) @ np.array(direction) < 0
     assert np.linalg.norm(push.tip_pos_m[-1, :2]) < PLATE.radius_m - 0.01
+    # Carried rigidly from first touch, the leading edge would end at (or 5 mm into) the rim:
+    # the F/T stop, not the planned length, ends a push that meets the wall.
+    d = np.array(direction)
+    h = skills.base.half_extent_along(food, d)
+    gap = (food.xy - start) @ d - h
+    lead_end = (food.xy @ d + h) + (np.linalg.norm(travel) - gap)
+    rim = skills.base.rim_distance(food.xy, d, PLATE) + food.xy @ d
+    assert rim - 1e-9 <= lead_end <= rim + 0.0051
 
 
 def test_cut_line_crosses_major_axis_and_leaves_a_bite_sized_piece():

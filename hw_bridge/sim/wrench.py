@@ -256,7 +256,8 @@ def synthesize_wall_push_series(robot, trajectory, plan, wall_at_m: float, stiff
     nominal trajectory, a force against the push direction rising as ``stiffness * (s - wall)``
     once the tip's travel s along the push direction passes the wall, in the push phase only.
     Like a simulation that applies the plan's stop condition, the series ends the push where the
-    force first crosses the phase's ``end_force_n`` and falls to zero within ``release_s``.
+    force first crosses the phase's ``end_force_n``, holds it for four samples and falls to zero
+    within ``release_s``.
 
     Returns:
         (K, 7) rows (t_s, Fx, Fy, Fz, Tx, Ty, Tz), the force in the ft_sensor frame.
@@ -280,8 +281,11 @@ def synthesize_wall_push_series(robot, trajectory, plan, wall_at_m: float, stiff
         mag = stiffness_n_m * max(0.0, s - wall_at_m) if phase[k] == push else 0.0
         if t_cross is None and mag >= end_force:
             t_cross = t[k]
-        if t_cross is not None:
-            mag = end_force * max(0.0, 1.0 - (t[k] - t_cross) / release_s) if t[k] > t_cross else mag
+        if t_cross is not None and t[k] > t_cross:
+            # held for a few samples, then released: a reader sampling on its own clock (the
+            # bridge's cycles are not aligned with this series) must see the crossing too
+            late = t[k] - t_cross - 4 * dt_s
+            mag = end_force * (1.0 if late <= 0 else max(0.0, 1.0 - late / release_s))
         R = data.site_xmat[robot.site_ft].reshape(3, 3)
         base_dir = robot.plate.rotation() @ np.array([d2[0], d2[1], 0.0])
         out[k, 1:4] = R.T @ (-mag * base_dir)
