@@ -216,12 +216,44 @@ def run_plate(observation, config: LoopConfig, plate: Plate | None = None,
     return PlateResult(config, predictor.description, plate, results, timer.t)
 
 
+def reobserve(observation, food_class: str, near_xy: np.ndarray, plate: Plate, predictor
+              ) -> tuple[FoodItem, np.ndarray] | str:
+    """Find an item again in a new observation (a rendered outcome, or the camera after the
+    robot acted) and predict its success.
+
+    Args:
+        observation: the new perception.Observation.
+        food_class: the item's food; only instances of it count (a neighbour torn by the same
+            stroke is not the item, however acquirable it looks).
+        near_xy: (2,) where the item should be (e.g. its simulated particles' centroid), plate
+            frame, m; instances within :data:`MATCH_RADIUS_M` count (a cut makes two pieces).
+        plate: the plate; predictor: as for :func:`run_plate`.
+    Returns:
+        (the best-predicted matching FoodItem, its (3,) success), or why none was found.
+    """
+    import perception
+    from perception.real2sim import real2sim
+    from perception.spanet_soft import crop_item
+
+    inst = perception.segment(observation)
+    if not inst:
+        return "no food found in the outcome"
+    content = real2sim(observation, inst, plate=plate, make_particles=False)
+    near = [k for k, it in enumerate(content.food_items)
+            if it.food_class == food_class and np.linalg.norm(it.xy - np.asarray(near_xy)) < MATCH_RADIUS_M]
+    if not near:
+        return "the item was not found again in the outcome"
+    its = [content.food_items[k] for k in near]
+    crops = np.stack([crop_item(observation.rgb, inst[k].mask) for k in near])
+    p = predictor.predict(its, crops)
+    best = int(np.argmax(p.max(axis=1)))
+    return its[best], p[best]
+
+
 def _simulate_item(observation, content, index: int, actions, plate: Plate, config: LoopConfig, predictor,
                    res: ItemResult, timer: _Timer, say) -> list[Candidate]:
     import perception
-    from perception.real2sim import real2sim
     from perception.sim2real import sim2real_camera
-    from perception.spanet_soft import crop_item
 
     item = content.items[index].item
     sim_items = [SimItem(c.item, c.positions_m, c.colors, c.preset, c.particle_volume_m3) for c in content.items]
@@ -238,25 +270,13 @@ def _simulate_item(observation, content, index: int, actions, plate: Plate, conf
         if o.error is not None:
             cands.append(Candidate(o.action, None, o.sim_time_s, o.error))
             continue
-        obs2 = perception.Observation(o.rgb, o.depth, observation.K, observation.camera_pose)
-        inst2 = perception.segment(obs2)
         target = o.positions_m[o.item_slices[index]].mean(axis=0)[:2]
-        if not inst2:
-            cands.append(Candidate(o.action, None, o.sim_time_s, "no food found in the simulated outcome"))
+        seen = reobserve(perception.Observation(o.rgb, o.depth, observation.K, observation.camera_pose),
+                         item.food_class, target, plate, predictor)
+        if isinstance(seen, str):
+            cands.append(Candidate(o.action, None, o.sim_time_s, seen))
             continue
-        content2 = real2sim(obs2, inst2, plate=plate, make_particles=False)
-        # The target's own food near where its particles went (a cut makes two pieces nearby);
-        # a neighbour torn by the same stroke is not the target, however acquirable it looks.
-        near = [k for k, it in enumerate(content2.food_items)
-                if it.food_class == item.food_class and np.linalg.norm(it.xy - target) < MATCH_RADIUS_M]
-        if not near:
-            cands.append(Candidate(o.action, None, o.sim_time_s, "the item was not found again in the outcome"))
-            continue
-        its = [content2.food_items[k] for k in near]
-        crops = np.stack([crop_item(obs2.rgb, inst2[k].mask) for k in near])
-        p = predictor.predict(its, crops)
-        best = int(np.argmax(p.max(axis=1)))
-        res.outcome_items[o.action] = its[best]
-        cands.append(Candidate(o.action, p[best], o.sim_time_s))
+        res.outcome_items[o.action] = seen[0]
+        cands.append(Candidate(o.action, seen[1], o.sim_time_s))
     timer.add("sim2real_repredict", time.perf_counter() - t0)
     return cands

@@ -18,6 +18,19 @@ def test_demo_direct_writes_plan_picture_and_summary(tmp_path, capsys):
     assert "wrote" in capsys.readouterr().out
 
 
+def test_demo_execute_writes_what_ran(tmp_path, capsys):
+    """--execute on a plan of direct acquisitions: each item's acquisition is validated and
+    recorded in execution.json (no physics for bite acquisition)."""
+    out = tmp_path / "run"
+    assert main(["demo", "--plate", "plate_02", "--threshold", "0.05", "--out", str(out), "--quiet", "--arch", "cpu",
+                 "--execute"]) == 0
+    ex = json.loads((out / "execution.json").read_text())
+    assert ex["type"] == "REPeatExecution" and ex["items"]
+    for it in ex["items"]:
+        assert it["executed"] == [it["acquisition"]] and it["validation"]["feasible"] is True
+    assert "executed item 0" in capsys.readouterr().out
+
+
 def test_demo_unknown_plate_exit_2(tmp_path, capsys):
     assert main(["demo", "--plate", "plate_99", "--out", str(tmp_path)]) == 2
     assert "plate_01" in capsys.readouterr().err

@@ -20,6 +20,10 @@ def _common(p: argparse.ArgumentParser) -> None:
                    help="comma-separated pre-acquisition candidates to simulate (default: all six)")
     p.add_argument("--checkpoint", help="SPANet-soft checkpoint (default: the feature prior)")
     p.add_argument("--quiet", action="store_true", help="no progress messages")
+    p.add_argument("--execute", action="store_true",
+                   help="then execute the plan in the simulated plate (MPM carries it from action to action): "
+                        "pre-acquisition, re-observe, repeat once if not improved, acquisition planned for the "
+                        "item as re-observed; writes execution.json")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -62,10 +66,30 @@ def _run(obs, args) -> int:
     result = run_plate(obs, cfg, progress=say)
     files = write_outputs(Path(args.out), obs, result)
     print(summary_text(result), end="")
+    if args.execute and result.items:
+        files.append(_execute(obs, result, Path(args.out), say))
     print("wrote " + ", ".join(str(f) for f in files))
     if not result.items:
         print("no food found on the plate: the plan is empty")
     return 0
+
+
+def _execute(obs, result, out: Path, say) -> Path:
+    from skills.files import write_atomic
+
+    from ..execute import SimWorld, execute_plate
+
+    say("executing the plan in the simulated plate")
+    runs = execute_plate(result, SimWorld(obs, result))
+    for ex in runs:
+        seen = ", ".join(f"{s:.2f}" for s in ex.reobserved)
+        print(f"executed item {ex.item_id} ({ex.food_class}): {' -> '.join(ex.executed) or 'nothing'}"
+              + (f"; re-observed best success {seen}" if seen else "")
+              + "".join(f"; {n}" for n in ex.notes))
+    path = out / "execution.json"
+    write_atomic(path, json.dumps({"schema_version": 1, "type": "REPeatExecution", "world": "mpm simulation",
+                                   "items": [ex.to_dict() for ex in runs]}, indent=1))
+    return path
 
 
 def run_demo(args) -> int:

@@ -1,0 +1,188 @@
+"""Executing a REPeat plan item by item: pre-acquisition, re-observe, the repeat-once rule,
+then the bite acquisition planned for the item as it is now (paper, "REPeat" and "Evaluation
+Procedure").
+
+The world the plan runs in is anything with ``act(plan)`` and ``observe()``: the robot through
+:mod:`hw_bridge` and a camera, or :class:`SimWorld`, which carries the reconstructed plate's
+particles from one action to the next in the MPM engine (``repeat-feeding demo --execute``).
+Bite acquisition itself is not simulated (REPeat predicts it from the image instead: its
+Sim2Real gap is too large), so a SimWorld records acquisitions without physics.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Protocol
+
+import numpy as np
+
+import robots
+import skills
+from skills import FoodItem, Plate, SkillPlan
+
+from .decision import ACQUISITION_ACTIONS, after_execution
+from .pipeline import PlateResult, _key, reobserve
+
+
+class World(Protocol):
+    """Where a plan is executed."""
+
+    def act(self, plan: SkillPlan) -> None:
+        """Execute one skill plan."""
+
+    def observe(self):
+        """A perception.Observation of the plate as it is now."""
+
+
+@dataclass
+class ItemExecution:
+    """What happened to one item.
+
+    Attributes:
+        item_id: the item's id in the plan; food_class: its food.
+        executed: skills in the order they ran (a repeated pre-acquisition appears twice).
+        success_before: best predicted success before anything ran.
+        reobserved: best predicted success re-observed after each pre-acquisition run.
+        acquisition: the bite acquisition run last (None if none was feasible or the item was lost).
+        acquisition_plan, report: its SkillPlan (for the item as re-observed) and validation.
+        notes: why things happened.
+    """
+
+    item_id: int
+    food_class: str
+    executed: list[str] = field(default_factory=list)
+    success_before: float = 0.0
+    reobserved: list[float] = field(default_factory=list)
+    acquisition: str | None = None
+    acquisition_plan: SkillPlan | None = None
+    report: object | None = None
+    notes: list[str] = field(default_factory=list)
+
+    def to_dict(self) -> dict:
+        return {"item_id": self.item_id, "food_class": self.food_class, "executed": list(self.executed),
+                "success_before": self.success_before, "reobserved": list(self.reobserved),
+                "acquisition": self.acquisition,
+                "acquisition_plan": self.acquisition_plan.to_dict() if self.acquisition_plan else None,
+                "validation": self.report.to_dict() if self.report is not None else None,
+                "notes": list(self.notes)}
+
+
+def execute_plate(result: PlateResult, world: World, predictor=None) -> list[ItemExecution]:
+    """Run every item's chosen skills in ``world``.
+
+    For an item with a pre-acquisition: run it, re-observe and re-predict the item; if the best
+    success has not improved over the direct prediction, run it once more (the paper's
+    repeat-once rule); then plan the best acquisition for the item as re-observed, validate it
+    on the robot (an infeasible one gives way to the next best) and run it.
+
+    Args:
+        result: the plan of :func:`repeat_feeding.pipeline.run_plate`.
+        world: where to act and observe.
+        predictor: the success predictor (default: the plan's, rebuilt from its config).
+    """
+    from perception.spanet_soft import make_predictor
+
+    predictor = predictor or make_predictor(result.config.checkpoint)
+    robot = robots.load(result.config.robot)
+    plate = result.plate
+    out = []
+    for r in result.items:
+        d = r.decision
+        ex = ItemExecution(r.item.item_id if r.item.item_id is not None else len(out), r.item.food_class,
+                           success_before=d.success_before)
+        out.append(ex)
+        pre = [s for s in d.steps if s.purpose == "pre_acquisition"]
+        item, success = r.item, d.direct
+        if pre:
+            skill = pre[0].skill
+            plan = r.plans[_key(skill, None)]
+            expected = r.outcome_items.get(skill, r.item).xy
+            state = {"item": None}
+
+            def run_and_look() -> np.ndarray:
+                world.act(plan)
+                ex.executed.append(skill)
+                seen = reobserve(world.observe(), r.item.food_class, expected, plate, predictor)
+                if isinstance(seen, str):
+                    ex.notes.append(f"after {skill}: {seen}")
+                    state["item"] = None
+                    ex.reobserved.append(0.0)
+                    return np.zeros(len(ACQUISITION_ACTIONS))
+                state["item"] = seen[0]
+                ex.reobserved.append(float(np.max(seen[1])))
+                return seen[1]
+
+            first = run_and_look()
+            d, success, runs = after_execution(d, first, lambda _skill: run_and_look())
+            ex.notes.extend(n for n in d.notes if n not in r.decision.notes)
+            if state["item"] is None:
+                ex.notes.append("the item was lost: no acquisition")
+                continue
+            item = state["item"]
+        _acquire(ex, item, np.asarray(success, float), plate, robot, world)
+    return out
+
+
+def _acquire(ex: ItemExecution, item: FoodItem, success: np.ndarray, plate: Plate, robot, world: World) -> None:
+    for i in np.argsort(-success, kind="stable"):
+        skill = ACQUISITION_ACTIONS[int(i)]
+        plan = skills.get(skill).for_food(item, plate).plan(item, plate)
+        rep = robots.validate(robot, plan, plate=robot.plate)
+        if not rep.feasible:
+            ex.notes.append(f"{skill} infeasible for the item as re-observed: {'; '.join(rep.reasons)}")
+            continue
+        world.act(plan)
+        ex.executed.append(skill)
+        ex.acquisition, ex.acquisition_plan, ex.report = skill, plan, rep
+        return
+    ex.notes.append("no feasible acquisition")
+
+
+class SimWorld:
+    """The plate as the MPM engine carries it from action to action (a digital twin).
+
+    Args:
+        observation: the observation the plan was made from (its camera renders the world).
+        result: the plan (plate, quality, arch, seed).
+    """
+
+    def __init__(self, observation, result: PlateResult):
+        import perception
+        from perception.real2sim import real2sim
+
+        from .simulate import QUALITY, SimItem
+
+        cfg = result.config
+        q = QUALITY[cfg.quality]
+        inst = perception.segment(observation)
+        content = real2sim(observation, inst, plate=result.plate, dx_m=q["dx"],
+                           particles_per_cell=q["particles_per_cell"], seed=cfg.seed)
+        self.items = [SimItem(c.item, c.positions_m, c.colors, c.preset, c.particle_volume_m3) for c in content.items]
+        self.observation, self.plate, self.config = observation, result.plate, cfg
+        self.log: list[str] = []
+
+    def act(self, plan: SkillPlan) -> None:
+        from .simulate import simulate_candidates
+
+        if plan.skill in ACQUISITION_ACTIONS:
+            self.log.append(f"{plan.skill}: recorded (bite acquisition is not simulated)")
+            return
+        (o,) = simulate_candidates(self.items, self.plate, {plan.skill: plan}, self._camera(), self.config.quality,
+                                   self.config.mpm_arch, self.config.seed)
+        if o.error is not None:
+            raise RuntimeError(f"{plan.skill} could not be simulated: {o.error}")
+        self.items = [replace(s, positions_m=o.positions_m[sl]) for s, sl in zip(self.items, o.item_slices)]
+        self.log.append(f"{plan.skill}: simulated")
+
+    def observe(self):
+        import perception
+
+        from .simulate import _render
+
+        pos = np.concatenate([s.positions_m for s in self.items])
+        rgb, depth = _render(pos, self.items, self._camera(), self.plate)
+        return perception.Observation(rgb, depth, self.observation.K, self.observation.camera_pose)
+
+    def _camera(self):
+        from perception.sim2real import sim2real_camera
+
+        return sim2real_camera(self.observation)
