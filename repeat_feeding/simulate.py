@@ -206,7 +206,7 @@ def build_scene(items: list[SimItem], plate: Plate, quality: str, arch: str, bat
     """
     q = QUALITY[quality]
     pad = 5 * q["dx"]  # the engine keeps a few wall cells free at each side
-    r = plate.radius_m + 0.012 + pad
+    r = _half_width(plate, quality)
     lo, hi = np.array([-r, -r]), np.array([r, r])
     if xy_box is not None:
         lo, hi = np.maximum(lo, np.asarray(xy_box[:2]) - pad), np.minimum(hi, np.asarray(xy_box[2:]) + pad)
@@ -225,6 +225,22 @@ def build_scene(items: list[SimItem], plate: Plate, quality: str, arch: str, bat
         bodies.append(scene.add_particles(mats[0], s.positions_m, s.particle_volume_m3, s.colors, name=s.preset,
                                           materials=mats if idx is not None else None, material_index=idx))
     return scene, bodies
+
+
+def _half_width(plate: Plate, quality: str) -> float:
+    """Half the side of the uncropped domain: the plate, its rim and the wall cells, m."""
+    return plate.radius_m + 0.012 + 5 * QUALITY[quality]["dx"]
+
+
+def _at_a_cut_edge(scene, x: np.ndarray, plate: Plate, quality: str) -> bool:
+    """Whether particles came within the wall cells of a side where the domain was cropped:
+    there the engine's wall would have held food the real plate does not."""
+    full = _half_width(plate, quality)
+    band = (mpm.engine.WALL_CELLS + 2) * scene.dx
+    lo, hi = scene.lower[:2], scene.upper[:2]
+    near_lo = (x[:, :2] < lo + band) & (lo > -full + 1e-9)
+    near_hi = (x[:, :2] > hi - band) & (hi < full - 1e-9)
+    return bool(np.any(near_lo | near_hi))
 
 
 def simulate_candidates(items: list[SimItem], plate: Plate, plans: dict[str, SkillPlan], camera: "mpm.Camera",
@@ -279,7 +295,7 @@ def _simulate_batch(items, sel, plate, windowed, camera, quality, arch, seed) ->
     top = max([float(np.max(s.positions_m[:, 2])) for s in sim] +
               [float(np.max(w.stacked()["tip_pos_m"][:, 2])) for w, _ in windowed.values()]) + 0.03
     # Sideways: the simulated items and the fork paths, with room for the pushed food ahead of
-    # the fork (an item pushed out of the domain is reported as diverged, never lost silently).
+    # the fork (food that reaches a cropped side anyway drops that candidate with the reason).
     push = max(_food_size(w) for w, _ in windowed.values())
     xy = np.concatenate([s.positions_m[:, :2] for s in sim] + [w.stacked()["tip_pos_m"][:, :2] for w, _ in windowed.values()])
     box = _box(xy, FORK_HALF_WIDTH_M + push + REACH_MARGIN_M)
@@ -314,6 +330,10 @@ def _simulate_batch(items, sel, plate, windowed, camera, quality, arch, seed) ->
             out.append(SimOutcome(a, None, (), None, None, sim_time_s=spent[k], error=errors[k]))
             continue
         moved = scene.positions(copy=k)
+        if _at_a_cut_edge(scene, moved, plate, quality):
+            out.append(SimOutcome(a, None, (), None, None, sim_time_s=spent[k],
+                                  error="food reached the edge of the simulated part of the plate"))
+            continue
         pos = [s.positions_m for s in items]
         for j, b in zip(sel, bodies):
             pos[j] = moved[b.slice]

@@ -106,3 +106,21 @@ def test_a_diverging_candidate_is_dropped_and_the_others_finish(monkeypatch):
     assert out[0].error is None
     assert out[0].positions_m[:, 0].mean() > target.positions_m[:, 0].mean() + 0.005  # pushed on to its end
     assert len(calls) > 2
+
+
+def test_food_at_a_cropped_edge_is_detected():
+    """The domain is cropped to where the candidates act; food that gets to a cropped side
+    anyway (held there by the engine's wall, not by the plate) must not pass for an outcome."""
+    from repeat_feeding.simulate import _at_a_cut_edge, build_scene
+
+    plate = skills.Plate(0.11, 0.02)
+    _, target = rice_item(0.0)
+    cropped, _ = build_scene([target], plate, "fast", "cpu", batch=1, xy_box=np.array([-0.04, -0.04, 0.04, 0.04]))
+    whole, _ = build_scene([target], plate, "fast", "cpu", batch=1)
+    inside = np.array([[0.0, 0.0, 0.005], [0.03, -0.02, 0.005]])
+    at_cut = np.array([[0.0, 0.0, 0.005], [cropped.lower[0] + 2 * cropped.dx, 0.0, 0.005]])
+    assert not _at_a_cut_edge(cropped, inside, plate, "fast")
+    assert _at_a_cut_edge(cropped, at_cut, plate, "fast")
+    # the uncropped domain ends at the plate: food there is held by the rim, which is real
+    by_rim = np.array([[whole.lower[0] + 2 * whole.dx, 0.0, 0.005]])
+    assert not _at_a_cut_edge(whole, by_rim, plate, "fast")
