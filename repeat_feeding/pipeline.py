@@ -7,7 +7,9 @@ validation on the chosen robot.
 """
 from __future__ import annotations
 
+import os
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -265,14 +267,18 @@ def _simulate_item(observation, content, index: int, actions, plate: Plate, conf
     timer.add("simulate", time.perf_counter() - t0)
     cands = []
     t0 = time.perf_counter()
-    for o in outcomes:
-        res.outcomes[o.action] = o
+    def look(o):
         if o.error is not None:
-            cands.append(Candidate(o.action, None, o.sim_time_s, o.error))
-            continue
+            return o.error
         target = o.positions_m[o.item_slices[index]].mean(axis=0)[:2]
-        seen = reobserve(perception.Observation(o.rgb, o.depth, observation.K, observation.camera_pose),
+        return reobserve(perception.Observation(o.rgb, o.depth, observation.K, observation.camera_pose),
                          item.food_class, target, plate, predictor)
+
+    # OpenCV and numpy release the GIL: the outcomes are re-segmented side by side.
+    with ThreadPoolExecutor(max_workers=max(1, min(len(outcomes), os.cpu_count() or 1))) as pool:
+        seen_all = list(pool.map(look, outcomes))
+    for o, seen in zip(outcomes, seen_all):
+        res.outcomes[o.action] = o
         if isinstance(seen, str):
             cands.append(Candidate(o.action, None, o.sim_time_s, seen))
             continue
