@@ -63,3 +63,33 @@ def test_plan_missing_pose_and_files_exit_2(tmp_path, capsys):
                  "--camera", str(tmp_path / "cam.json"), "--out", str(tmp_path / "o")]) == 2
     assert "camera_pose" in capsys.readouterr().err
     assert main(["plan", "--rgb", "nope.png", "--depth", "d", "--camera", "c", "--out", str(tmp_path)]) == 2
+
+
+def test_ctrl_c_during_the_simulation_leaves_no_plan(tmp_path):
+    """A real SIGINT while the candidates are being simulated: exit 130, no plan.json, no
+    temporary file."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "run"
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    p = subprocess.Popen([sys.executable, "-m", "repeat_feeding", "demo", "--plate", "plate_08", "--arch", "cpu",
+                          "--out", str(out)], stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env)
+    try:
+        t0 = time.monotonic()
+        for line in p.stderr:
+            if "simulating" in line:
+                break
+            assert time.monotonic() - t0 < 120, "the demo never reached the simulation"
+        time.sleep(2.0)  # inside the MPM run
+        p.send_signal(signal.SIGINT)
+        rc = p.wait(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert rc == 130
+    assert not (out / "plan.json").exists()
+    assert not out.exists() or not list(out.glob(".plan.json*"))
