@@ -21,12 +21,15 @@ from skills import FoodItem, Plate, SkillPlan, Phase
 
 #: Simulation settings per ``--quality``: grid spacing, particles per cell (None: each food
 #: preset's adaptive density), how much faster than planned the fork may move in simulation
-#: (see :func:`speedup_for`) and how long the food settles after the last contact, s.
+#: (see :func:`speedup_for`), how long the food settles after the last contact, s, and the CFL
+#: number of the time step. At "fast", CFL 0.5 instead of mpm's default 0.4 moved plate_08's
+#: candidate outcomes by < 0.4 mm and their peak forces by < 6 %; pushes that end on the force
+#: threshold ended within 4 mm (plate_07's banana) — for 25 % fewer substeps.
 QUALITY = {
     "fast": {"dx": 0.006, "particles_per_cell": 2.0, "max_speedup": 8.0, "max_speed_m_s": 0.6,
-             "max_accel_m_s2": 4.9, "settle_s": 0.05},
+             "max_accel_m_s2": 4.9, "settle_s": 0.05, "cfl": 0.5},
     "full": {"dx": 0.004, "particles_per_cell": None, "max_speedup": 1.0, "max_speed_m_s": 0.6,
-             "max_accel_m_s2": 4.9, "settle_s": 0.2},
+             "max_accel_m_s2": 4.9, "settle_s": 0.2, "cfl": 0.4},
 }
 PRE_CONTACT_S = 0.05
 CHUNK_S = 0.02  # simulated time between checks whether every copy is done, s
@@ -211,7 +214,7 @@ def build_scene(items: list[SimItem], plate: Plate, quality: str, arch: str, bat
     if xy_box is not None:
         lo, hi = np.maximum(lo, np.asarray(xy_box[:2]) - pad), np.minimum(hi, np.asarray(xy_box[2:]) + pad)
     scene = mpm.Scene(lower=(lo[0], lo[1], -0.006 - pad), upper=(hi[0], hi[1], top_m + pad), dx=q["dx"], arch=arch,
-                      seed=seed, batch=batch)
+                      seed=seed, batch=batch, cfl=q["cfl"])
     # A thin SDF plate leaks particles at coarse grids: make it (and its rim) >= 2 cells thick.
     scene.add_plate(Plate(plate.radius_m, plate.rim_height_m), rim_width_m=max(0.008, 2 * q["dx"]),
                     thickness_m=max(0.004, 2 * q["dx"]))
