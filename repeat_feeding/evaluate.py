@@ -90,9 +90,14 @@ def write_chart(path: Path, scores: list[FoodScore]) -> None:
         for j, (v, col) in enumerate(((s.baseline, (170, 170, 170)), (s.repeat, (200, 120, 30)))):
             y = int(top + plot_h * (1 - v))
             cv2.rectangle(img, (x0 + 30 * j, y), (x0 + 30 * j + 26, top + plot_h), col, -1)
-        label = s.food_class.replace("_", " ")[:12]
-        cv2.putText(img, label, (x0 - 4, H - bottom + 20), cv2.FONT_HERSHEY_SIMPLEX, 0.38, (0, 0, 0), 1, cv2.LINE_AA)
-        cv2.putText(img, f"n={s.items}", (x0 + 6, H - bottom + 38), cv2.FONT_HERSHEY_SIMPLEX, 0.35, (90, 90, 90), 1, cv2.LINE_AA)
+        words, lines = s.food_class.split("_"), [""]
+        for w_ in words:  # wrap at ~11 characters so that "red velvet cake" is not cut off
+            lines[-1:] = [lines[-1], w_] if lines[-1] and len(lines[-1]) + len(w_) >= 11 else [(lines[-1] + " " + w_).strip()]
+        for i, line in enumerate(lines):
+            cv2.putText(img, line, (x0 - 4, H - bottom + 18 + 14 * i), cv2.FONT_HERSHEY_SIMPLEX, 0.38, (0, 0, 0), 1,
+                        cv2.LINE_AA)
+        cv2.putText(img, f"n={s.items}", (x0 + 6, H - bottom + 22 + 14 * len(lines)), cv2.FONT_HERSHEY_SIMPLEX, 0.35,
+                    (90, 90, 90), 1, cv2.LINE_AA)
     cv2.putText(img, "predicted bite-acquisition success: baseline (grey) vs REPeat (blue)", (left, 24),
                 cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
     cv2.imwrite(str(path), img)
