@@ -16,6 +16,7 @@ import argparse
 import json
 import os
 import platform
+import sys
 import time
 
 TARGET_S = {"fast": 60.0, "full": 10.0}
@@ -63,7 +64,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--arch", choices=("auto", "cpu", "gpu"), default="cpu")
     ap.add_argument("--json", action="store_true", help="print the result as JSON")
     args = ap.parse_args(argv)
-    out = run(args.plate, args.quality, args.arch)
+    from mpm.errors import ArchError
+
+    try:
+        out = run(args.plate, args.quality, args.arch)
+    except ArchError as e:
+        print(f"python -m repeat_feeding.bench: {e} (use --arch auto or --arch cpu)", file=sys.stderr)
+        return 2
     if args.json:
         print(json.dumps(out, indent=2))
         return 0

@@ -51,6 +51,16 @@ def main(argv: list[str] | None = None) -> int:
         msg = e.args[0] if isinstance(e, KeyError) and e.args else e
         print(f"repeat-feeding {args.command}: error: {msg}", file=sys.stderr)
         return 2
+    except Exception as e:
+        if _is_arch_error(e):  # e.g. --arch gpu on a machine without a usable GPU
+            print(f"repeat-feeding {args.command}: error: {e} (use --arch auto or --arch cpu)", file=sys.stderr)
+            return 2
+        raise
+
+
+def _is_arch_error(e: Exception) -> bool:
+    mpm_errors = sys.modules.get("mpm.errors")  # loaded whenever a simulation could have raised it
+    return mpm_errors is not None and isinstance(e, mpm_errors.ArchError)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -2,6 +2,7 @@
 import json
 
 import numpy as np
+import pytest
 
 import perception
 from repeat_feeding.cli import main
@@ -93,3 +94,14 @@ def test_ctrl_c_during_the_simulation_leaves_no_plan(tmp_path):
     assert rc == 130
     assert not (out / "plan.json").exists()
     assert not out.exists() or not list(out.glob(".plan.json*"))
+
+
+def test_arch_gpu_without_a_gpu_is_a_clear_error(tmp_path, capsys):
+    import mpm
+
+    if mpm.runtime.cuda_available():
+        pytest.skip("a CUDA GPU is present")
+    assert main(["demo", "--plate", "plate_08", "--arch", "gpu", "--out", str(tmp_path), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "arch" in err and "--arch cpu" in err
+    assert not (tmp_path / "plan.json").exists()
