@@ -156,7 +156,7 @@ class SimWorld:
         inst = perception.segment(observation)
         content = real2sim(observation, inst, plate=result.plate, dx_m=q["dx"],
                            particles_per_cell=q["particles_per_cell"], seed=cfg.seed)
-        self.items = [SimItem(c.item, c.positions_m, c.colors, c.preset, c.particle_volume_m3) for c in content.items]
+        self.items = [SimItem.from_content(c) for c in content.items]
         self.observation, self.plate, self.config = observation, result.plate, cfg
         self.log: list[str] = []
 
@@ -176,10 +176,10 @@ class SimWorld:
     def observe(self):
         import perception
 
-        from .simulate import _render
+        from .simulate import render_items
 
         pos = np.concatenate([s.positions_m for s in self.items])
-        rgb, depth = _render(pos, self.items, self._camera(), self.plate)
+        rgb, depth = render_items(pos, self.items, self._camera(), self.plate)
         return perception.Observation(rgb, depth, self.observation.K, self.observation.camera_pose)
 
     def _camera(self):

@@ -258,7 +258,7 @@ def _simulate_item(observation, content, index: int, actions, plate: Plate, conf
     from perception.sim2real import sim2real_camera
 
     item = content.items[index].item
-    sim_items = [SimItem(c.item, c.positions_m, c.colors, c.preset, c.particle_volume_m3) for c in content.items]
+    sim_items = [SimItem.from_content(c) for c in content.items]
     plans = {a: skills.get(a).for_food(item, plate).plan(item, plate) for a in actions}
     camera = sim2real_camera(observation)
     say(f"item {index} ({item.food_class}): simulating {len(plans)} candidates")

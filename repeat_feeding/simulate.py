@@ -45,6 +45,11 @@ class SimItem:
     preset: str
     particle_volume_m3: float | None = None
 
+    @classmethod
+    def from_content(cls, c) -> "SimItem":
+        """From a perception.real2sim ItemContent reconstructed with particles."""
+        return cls(c.item, c.positions_m, c.colors, c.preset, c.particle_volume_m3)
+
 
 @dataclass(frozen=True)
 class SimOutcome:
@@ -72,7 +77,7 @@ class SimOutcome:
     error: str | None = None
 
 
-def contact_window(plan: SkillPlan, settle_s: float) -> tuple[float, float]:
+def contact_window(plan: SkillPlan) -> tuple[float, float]:
     """(start, end) plan times bracketing the plan's contact phases, s."""
     idx = [i for i, p in enumerate(plan.phases) if p.contact]
     if not idx:
@@ -80,7 +85,7 @@ def contact_window(plan: SkillPlan, settle_s: float) -> tuple[float, float]:
     first = plan.phases[idx[0]]
     # Start where the fork is just before contact: the last sample of the phase before.
     t0 = float(plan.phases[idx[0] - 1].t_s[-1]) if idx[0] > 0 else float(first.t_s[0]) - PRE_CONTACT_S
-    return t0, float(plan.phases[idx[-1]].t_s[-1]) + settle_s
+    return t0, float(plan.phases[idx[-1]].t_s[-1])
 
 
 def speedup_for(plan: SkillPlan, quality: str) -> float:
@@ -119,7 +124,7 @@ def speedup_for(plan: SkillPlan, quality: str) -> float:
 def window_plan(plan: SkillPlan, speedup: float, settle_s: float) -> tuple[SkillPlan, float]:
     """The plan cut to its contact window, re-timed from 0 and sped up, then ``settle_s`` of
     simulated time for the food to come to rest; and the window's simulated duration, s."""
-    t0, t_end = contact_window(plan, 0.0)
+    t0, t_end = contact_window(plan)
     t1 = t_end + settle_s * speedup
     phases = []
     for p in plan.phases:
@@ -274,7 +279,7 @@ def _slices(items: list[SimItem]) -> tuple[slice, ...]:
     return tuple(slice(int(a), int(b)) for a, b in zip(ends[:-1], ends[1:]))
 
 
-def _render(positions_m: np.ndarray, items: list[SimItem], camera, plate: Plate):
+def render_items(positions_m: np.ndarray, items: list[SimItem], camera, plate: Plate):
     """RGB and depth of every item's particles on the plate (bystanders included)."""
     from perception.sim2real import SceneState, sim2real
 
@@ -286,7 +291,7 @@ def _render(positions_m: np.ndarray, items: list[SimItem], camera, plate: Plate)
 
 def _unchanged(items, action, camera, plate) -> SimOutcome:
     pos = np.concatenate([s.positions_m for s in items])
-    rgb, depth = _render(pos, items, camera, plate)
+    rgb, depth = render_items(pos, items, camera, plate)
     return SimOutcome(action, pos, _slices(items), rgb, depth)
 
 
@@ -341,7 +346,7 @@ def _simulate_batch(items, sel, plate, windowed, camera, quality, arch, seed) ->
         for j, b in zip(sel, bodies):
             pos[j] = moved[b.slice]
         pos = np.concatenate(pos)
-        rgb, depth = _render(pos, items, camera, plate)
+        rgb, depth = render_items(pos, items, camera, plate)
         w = scene.wrench(copy=k)
         fmag = np.linalg.norm(np.asarray(w.force_n), axis=1) if len(w.t_s) else np.zeros(1)
         stops = tuple(e.phase for e in w.events if e.kind == "end_force")
