@@ -20,6 +20,12 @@ from .transforms import Transform
 
 #: QP solver used by mink (daqp: a dual active-set solver, fast for these small QPs).
 SOLVER = "daqp"
+#: Clearance the IK keeps between the housing and the table/plate, and between the utensil and
+#: the upper arm, m. Well above what the validator demands (``robots.validate.REQUIRED_CLEARANCE_M``)
+#: so that the spline between waypoints and a release's rounding cannot flip a verdict.
+IK_MIN_CLEARANCE_M = 0.005
+#: Pairs closer than this enter the collision-avoidance QP constraint, m.
+IK_COLLISION_DETECTION_M = 0.03
 
 
 @dataclass(frozen=True)
@@ -62,20 +68,21 @@ class TipIK:
         velocities = {j: float(v) for j, v in zip(robot.joints, robot.limits.velocity)}
         self.limits: list = [mink.ConfigurationLimit(m), mink.VelocityLimit(m, velocities)]
         if collision:
-            named = lambda ids: [m.geom(i).name for i in sorted(ids) if m.geom(i).name]  # noqa: E731
-            housing = named(robot.geoms_arm | (robot.geoms_utensil - robot.geoms_tines))
-            env = named(robot.geoms_table | robot.geoms_plate)
+            # Geom ids, not names: models converted from URDF leave their link geoms
+            # unnamed, and a name-only list would silently drop the whole arm from the limit.
+            housing = sorted(robot.geoms_arm | (robot.geoms_utensil - robot.geoms_tines))
+            env = sorted(robot.geoms_table | robot.geoms_plate)
             pairs = [(housing, env)] if housing and env else []
             # Self collision that matters when feeding: the utensil swinging into the upper arm.
             # Links near the flange are excluded (they carry the utensil and cannot reach it).
             near = self._bodies_near_flange(3)
-            upper = named(g for g in robot.geoms_arm if m.geom_bodyid[g] not in near)
-            utensil = named(robot.geoms_utensil)
+            upper = sorted(g for g in robot.geoms_arm if m.geom_bodyid[g] not in near)
+            utensil = sorted(robot.geoms_utensil)
             if upper and utensil:
                 pairs.append((utensil, upper))
             if pairs:
                 self.limits.append(mink.CollisionAvoidanceLimit(
-                    m, pairs, minimum_distance_from_collisions=0.005, collision_detection_distance=0.03))
+                    m, pairs, minimum_distance_from_collisions=IK_MIN_CLEARANCE_M, collision_detection_distance=IK_COLLISION_DETECTION_M))
         self.pos_tol_m, self.rot_tol_rad = pos_tol_m, rot_tol_rad
         self._data = mujoco.MjData(m)
         self._tines = np.array(sorted(robot.geoms_tines))

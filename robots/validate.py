@@ -32,6 +32,10 @@ IK_POS_TOL_M = 1e-3
 IK_ROT_TOL_RAD = 0.02
 TIP_DEVIATION_TOL_M = 2e-3
 CLEARANCE_MARGIN_M = 0.02
+#: What validation demands of every non-intended contact pair (arm and utensil housing vs table
+#: and plate, utensil vs arm): no penetration. The IK keeps ``robots.ik.IK_MIN_CLEARANCE_M`` so
+#: that an accepted plan clears this with room to spare.
+REQUIRED_CLEARANCE_M = 0.0
 MAX_INTENDED_PENETRATION_M = 0.01
 SAMPLE_DT_S = 0.01
 _TABLE, _PLATE, _TINES, _BODY = 0, 1, 2, 3
@@ -72,6 +76,9 @@ class ValidationReport:
         tip_deviation_per_phase_m: phase name -> worst deviation (contact phases only).
         min_clearance_m: "table", "plate", "self" -> smallest distance seen, m (capped at the
             check margin, 0.02 m: "at least this much"); negative = penetration.
+        clearance_margin_m: smallest clearance over "table", "plate" and "self" minus
+            ``REQUIRED_CLEARANCE_M``, m: how far the plan is from flipping on clearance (negative
+            when infeasible for it).
         joint_limit_margin: joint -> smallest distance to a position limit, rad (inf if unlimited).
         peak_qd, peak_qdd, peak_qddd: joint -> peak |value| over the sampled trajectory.
         limit_qd, limit_qdd, limit_qddd: joint -> the limit.
@@ -93,6 +100,7 @@ class ValidationReport:
     tip_deviation_m: float
     tip_deviation_per_phase_m: dict
     min_clearance_m: dict
+    clearance_margin_m: float
     joint_limit_margin: dict
     peak_qd: dict
     peak_qdd: dict
@@ -142,7 +150,8 @@ class ValidationReport:
                  f"  IK residual max {1e3 * float(np.max(self.ik_pos_err_m, initial=0)):.3f} mm / "
                  f"{math.degrees(float(np.max(self.ik_rot_err_rad, initial=0))):.3f} deg",
                  f"  tip-path deviation in contact {1e3 * self.tip_deviation_m:.3f} mm",
-                 "  min clearance " + ", ".join(f"{k} {1e3 * v:.1f} mm" for k, v in self.min_clearance_m.items())]
+                 "  min clearance " + ", ".join(f"{k} {1e3 * v:.1f} mm" for k, v in self.min_clearance_m.items())
+                 + f" (margin {1e3 * self.clearance_margin_m:.1f} mm over the {1e3 * REQUIRED_CLEARANCE_M:.0f} mm required)"]
         lines += [f"  - {r}" for r in self.reasons]
         return "\n".join(lines)
 
@@ -200,7 +209,9 @@ class Validator:
         for cat, sel in (("table", other & is_table), ("plate", other & is_plate), ("self", other & ~is_table & ~is_plate)):
             if np.any(sel):
                 clearance[cat] = min(clearance[cat], float(np.min(D[sel])))
-        for j in np.nonzero(other & (D < 0))[0]:
+        bad = np.nonzero(other & (D < REQUIRED_CLEARANCE_M))[0]
+        # Deepest first, so that each pair is reported by its worst penetration.
+        for j in bad[np.argsort(D[bad], kind="stable")]:
             g1, g2, dist, t = int(G[j, 0]), int(G[j, 1]), float(D[j]), float(ts[K[j]])
             key = (self._names[g1], self._names[g2])
             if key in seen:
@@ -339,6 +350,7 @@ class Validator:
             robot=r.name, skill=plan.skill, feasible=not violations, reasons=tuple(reasons),
             violations=tuple(violations), n_waypoints=N, ik_pos_err_m=pe, ik_rot_err_rad=re_, ik_iterations=its,
             tip_deviation_m=tip_dev, tip_deviation_per_phase_m=dev_phase, min_clearance_m=clearance,
+            clearance_margin_m=min(clearance.values()) - REQUIRED_CLEARANCE_M,
             joint_limit_margin=margin, peak_qd=peaks["qd"], peak_qdd=peaks["qdd"], peak_qddd=peaks["qddd"],
             limit_qd=dict(zip(names, map(float, lim.velocity))), limit_qdd=dict(zip(names, map(float, lim.acceleration))),
             limit_qddd=dict(zip(names, map(float, lim.jerk))), duration_s=traj.duration_s,

@@ -10,6 +10,10 @@ import robots
 import skills
 from robots.matrix import PLACEMENTS, food_at
 
+#: No feasible case may sit this close to the validator's clearance limit: a MuJoCo or NumPy
+#: patch release that moves contact distances by a fraction of a millimetre must not flip it.
+MIN_FEASIBLE_MARGIN_M = 1e-3
+
 # (robot, skill, placement index) -> a phrase the report's reasons must contain.
 KNOWN_INFEASIBLE: dict[tuple[str, str, int], str] = {}
 
@@ -26,5 +30,7 @@ def test_skill_is_feasible(robot, skill, placement, validate_skill):
         assert any(KNOWN_INFEASIBLE[key] in r for r in rep.reasons), rep.reasons
         return
     rep = validate_skill(robot, skill, food)
+    assert rep.clearance_margin_m >= MIN_FEASIBLE_MARGIN_M, rep.summary()
     assert rep.tip_deviation_m <= 2e-3
     assert all(abs(v) <= 1.5708 for v in (rep.trajectory.q[:, -2].min(), rep.trajectory.q[:, -2].max()))
+

@@ -68,16 +68,22 @@ def run(args: argparse.Namespace) -> int:
         bar.close()
         rows = [{"robot": c.robot, "skill": c.skill, "food": list(c.placement), "feasible": c.report.feasible,
                  "reasons": list(c.report.reasons), "duration_s": c.report.duration_s,
+                 "clearance_margin_m": c.report.clearance_margin_m,
                  "validation_s": c.report.timings_s["total"]} for c in cases]
         n_ok = sum(r["feasible"] for r in rows)
+        ok_margins = [r["clearance_margin_m"] for r in rows if r["feasible"]]
+        least = min(ok_margins, default=float("nan"))
         if args.json:
-            print(json.dumps({"cases": len(rows), "feasible": n_ok, "infeasible": len(rows) - n_ok, "results": rows}, indent=2))
+            print(json.dumps({"cases": len(rows), "feasible": n_ok, "infeasible": len(rows) - n_ok,
+                              "min_feasible_clearance_margin_m": least, "results": rows}, indent=2))
         else:
             for r in rows:
                 mark = "ok " if r["feasible"] else "NO "
                 why = "" if r["feasible"] else f"  <- {r['reasons'][0]}"
-                print(f"{mark} {r['robot']:18s} {r['skill']:11s} food {tuple(r['food'])}{why}")
-            print(f"{n_ok}/{len(rows)} feasible")
+                print(f"{mark} {r['robot']:18s} {r['skill']:11s} food {tuple(r['food'])}  "
+                      f"clearance margin {1e3 * r['clearance_margin_m']:5.1f} mm{why}")
+            print(f"{n_ok}/{len(rows)} feasible; smallest clearance margin of a feasible case "
+                  f"{1e3 * least:.1f} mm (clearances are measured up to 20 mm)")
         return 0 if n_ok == len(rows) else 1
 
     if not args.robot:
