@@ -22,8 +22,12 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-ACQUISITION_ACTIONS: tuple[str, ...] = ("skewer", "scoop", "twirl")
-PRE_ACQUISITION_ACTIONS: tuple[str, ...] = ("push_pos_x", "push_neg_x", "push_pos_y", "push_neg_y", "cut", "flip")
+import skills
+from skills import SkillKind
+
+#: The action names are skills' (aliases kept for the modules and tests that import them here).
+ACQUISITION_ACTIONS: tuple[str, ...] = skills.ACQUISITION
+PRE_ACQUISITION_ACTIONS: tuple[str, ...] = skills.PRE_ACQUISITION
 DEFAULT_THRESHOLD = 0.7
 
 
@@ -58,9 +62,13 @@ class Step:
     """A skill in the chosen sequence; ``repeat_if_not_improved`` marks the paper's repeat-once rule."""
 
     skill: str
-    purpose: str  # "pre_acquisition" | "acquisition"
+    purpose: SkillKind
     predicted_success: float
     repeat_if_not_improved: bool = False
+
+    def __post_init__(self) -> None:
+        # A purpose given as its string ("acquisition") becomes the enum, so `is` comparisons hold.
+        object.__setattr__(self, "purpose", SkillKind(self.purpose))
 
 
 @dataclass(frozen=True)
@@ -130,7 +138,7 @@ def decide(
     if best_direct >= threshold:
         acq = first_feasible_acquisition(direct, None)
         if acq is not None:
-            return Decision(direct, (Step(acq[0], "acquisition", acq[1]),), dropped=tuple(dropped))
+            return Decision(direct, (Step(acq[0], SkillKind.ACQUISITION, acq[1]),), dropped=tuple(dropped))
 
     sims = tuple(simulate(list(candidates)))
     # Candidates by predicted outcome, best first; only those that beat direct acquisition.
@@ -145,12 +153,12 @@ def decide(
         acq = first_feasible_acquisition(c.success, c.action)
         if acq is None:
             continue
-        steps = (Step(c.action, "pre_acquisition", c.best, repeat_if_not_improved=True),
-                 Step(acq[0], "acquisition", acq[1]))
+        steps = (Step(c.action, SkillKind.PRE_ACQUISITION, c.best, repeat_if_not_improved=True),
+                 Step(acq[0], SkillKind.ACQUISITION, acq[1]))
         return Decision(direct, steps, sims, tuple(dropped), simulated=True)
     # No pre-acquisition helps (or none is feasible): acquire directly with the best option.
     acq = first_feasible_acquisition(direct, None)
-    steps = (Step(acq[0], "acquisition", acq[1]),) if acq else ()
+    steps = (Step(acq[0], SkillKind.ACQUISITION, acq[1]),) if acq else ()
     notes = () if acq else ("no feasible skill for this item",)
     return Decision(direct, steps, sims, tuple(dropped), simulated=True, notes=notes)
 
@@ -165,7 +173,7 @@ def after_execution(decision: Decision, reobserved: np.ndarray,
     Returns:
         (decision with the acquisition step updated, final success vector, executions).
     """
-    pre = [s for s in decision.steps if s.purpose == "pre_acquisition"]
+    pre = [s for s in decision.steps if s.purpose is SkillKind.PRE_ACQUISITION]
     if not pre:
         return decision, decision.direct, 0
     reobserved = np.asarray(reobserved, dtype=float)
@@ -178,7 +186,7 @@ def after_execution(decision: Decision, reobserved: np.ndarray,
         notes.append(f"{pre[0].skill} did not improve the predicted success "
                      f"({np.max(reobserved):.2f} <= {decision.success_before:.2f}): repeated once")
     best = int(np.argmax(final))
-    acq = Step(ACQUISITION_ACTIONS[best], "acquisition", float(final[best]))
-    steps = tuple(s for s in decision.steps if s.purpose == "pre_acquisition") + (acq,)
+    acq = Step(ACQUISITION_ACTIONS[best], SkillKind.ACQUISITION, float(final[best]))
+    steps = tuple(s for s in decision.steps if s.purpose is SkillKind.PRE_ACQUISITION) + (acq,)
     return Decision(decision.direct, steps, decision.candidates, decision.dropped, decision.simulated,
                     tuple(notes)), final, runs

@@ -17,7 +17,7 @@ import numpy as np
 
 import robots
 import skills
-from skills import FoodItem, Plate, SkillPlan
+from skills import FoodItem, Plate, SkillKind, SkillPlan
 
 from .decision import ACQUISITION_ACTIONS, after_execution
 from .pipeline import PlateResult, _key, reobserve
@@ -90,7 +90,7 @@ def execute_plate(result: PlateResult, world: World, predictor=None) -> list[Ite
         ex = ItemExecution(r.item.item_id if r.item.item_id is not None else len(out), r.item.food_class,
                            success_before=d.success_before)
         out.append(ex)
-        pre = [s for s in d.steps if s.purpose == "pre_acquisition"]
+        pre = [s for s in d.steps if s.purpose is SkillKind.PRE_ACQUISITION]
         item, success = r.item, d.direct
         if pre:
             skill = pre[0].skill

@@ -17,7 +17,7 @@ import numpy as np
 
 import robots
 import skills
-from skills import FoodItem, Plate, SkillPlan
+from skills import FoodItem, Plate, SkillKind, SkillPlan
 
 from .decision import ACQUISITION_ACTIONS, PRE_ACQUISITION_ACTIONS, Candidate, Decision, decide
 from .simulate import QUALITY, SimItem, SimOutcome, simulate_candidates
@@ -132,9 +132,9 @@ def _key(skill: str, after: str | None) -> str:
 
 
 def _after(d: Decision, step) -> str | None:
-    if step.purpose != "acquisition":
+    if step.purpose is not SkillKind.ACQUISITION:
         return None
-    pre = [s.skill for s in d.steps if s.purpose == "pre_acquisition"]
+    pre = [s.skill for s in d.steps if s.purpose is SkillKind.PRE_ACQUISITION]
     return pre[0] if pre else None
 
 

@@ -6,9 +6,9 @@ from pathlib import Path
 
 import numpy as np
 
+from skills import SkillKind
 from skills.files import write_atomic
 
-from .decision import ACQUISITION_ACTIONS
 from .pipeline import PlateResult
 
 
@@ -40,7 +40,7 @@ def _project(obs, pts_plate: np.ndarray) -> np.ndarray:
     return np.column_stack([obs.K[0, 0] * pc[:, 0] / z + obs.K[0, 2], obs.K[1, 1] * pc[:, 1] / z + obs.K[1, 2]])
 
 
-COLOURS = {"pre_acquisition": (255, 140, 0), "acquisition": (40, 200, 60)}
+COLOURS = {SkillKind.PRE_ACQUISITION: (255, 140, 0), SkillKind.ACQUISITION: (40, 200, 60)}
 
 
 def draw_plan(obs, result: PlateResult) -> np.ndarray:
@@ -52,8 +52,8 @@ def draw_plan(obs, result: PlateResult) -> np.ndarray:
     for k, r in enumerate(result.items):
         for s in r.decision.steps:
             after = None
-            if s.purpose == "acquisition":
-                pre = [x.skill for x in r.decision.steps if x.purpose == "pre_acquisition"]
+            if s.purpose is SkillKind.ACQUISITION:
+                pre = [x.skill for x in r.decision.steps if x.purpose is SkillKind.PRE_ACQUISITION]
                 after = pre[0] if pre else None
             plan = r.plans.get(s.skill if after is None else f"{s.skill}@after:{after}")
             if plan is None:

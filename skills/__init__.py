@@ -5,14 +5,14 @@ Pure geometry on numpy: this package imports no simulator, robot or device.
 from .errors import ParameterError, PlanFormatError, SkillError, UnknownSkillError
 from .food import ENVIRONMENTS, FOOD_CLASSES, FoodItem, Plate
 from .plan import PLAN_SCHEMA_VERSION, Phase, PlanSample, SkillPlan
-from .base import Skill
+from .base import Skill, SkillKind
 from .acquisition import Scoop, Skewer, Twirl
 from .pre_acquisition import Cut, Flip, Push, PushNegX, PushNegY, PushPosX, PushPosY
 from .registry import ACQUISITION, PRE_ACQUISITION, available, get
 
 __all__ = [
     "ACQUISITION", "PRE_ACQUISITION", "Cut", "Flip", "Push", "PushNegX", "PushNegY", "PushPosX", "PushPosY",
-    "Scoop", "Skewer", "Skill", "Twirl", "available", "get",
+    "Scoop", "Skewer", "Skill", "SkillKind", "Twirl", "available", "get",
     "ENVIRONMENTS",
     "FOOD_CLASSES",
     "FoodItem",

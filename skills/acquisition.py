@@ -13,7 +13,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from .base import Range, Skill, dir2, frame_down, half_extent_along, rim_distance, toward_robot, unit, xy3
+from .base import Range, Skill, SkillKind, dir2, frame_down, half_extent_along, rim_distance, toward_robot, unit, xy3
 from .build import Key, PhaseBuilder
 from .food import FoodItem, Plate
 from .plan import SkillPlan
@@ -70,7 +70,7 @@ class Skewer(Skill):
     """
 
     name: ClassVar[str] = "skewer"
-    kind: ClassVar[str] = "acquisition"
+    kind: ClassVar[SkillKind] = SkillKind.ACQUISITION
     RANGES: ClassVar[dict[str, Range]] = {
         "depth_m": Range(0.01, 0.05, "m"),
         "approach_height_m": Range(0.02, 0.15, "m"),
@@ -128,7 +128,7 @@ class Scoop(Skill):
     """
 
     name: ClassVar[str] = "scoop"
-    kind: ClassVar[str] = "acquisition"
+    kind: ClassVar[SkillKind] = SkillKind.ACQUISITION
     RANGES: ClassVar[dict[str, Range]] = {
         "scoop_pitch_rad": Range(0.3, 1.4, "rad"),
         "lift_pitch_rad": Range(0.3, math.pi / 2, "rad"),
@@ -195,7 +195,7 @@ class Twirl(Skill):
     """
 
     name: ClassVar[str] = "twirl"
-    kind: ClassVar[str] = "acquisition"
+    kind: ClassVar[SkillKind] = SkillKind.ACQUISITION
     RANGES: ClassVar[dict[str, Range]] = {
         "turns": Range(0.0, 4.0, "turns", open_lo=True),
         "approach_height_m": Range(0.02, 0.15, "m"),

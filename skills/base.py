@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import dataclasses
+import enum
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
@@ -39,17 +40,27 @@ class Range:
             raise ParameterError(f"{skill}.{name} = {value!r} is outside {lo}, {self.hi}] {self.unit}")
 
 
+class SkillKind(enum.StrEnum):
+    """What a skill is for: bite acquisition, or rearranging the food before it.
+
+    A ``StrEnum``, so a kind compares equal to its string and is written to JSON as one.
+    """
+
+    ACQUISITION = "acquisition"
+    PRE_ACQUISITION = "pre_acquisition"
+
+
 @dataclass(frozen=True)
 class Skill(ABC):
     """A feeding skill: a frozen dataclass of parameters plus :meth:`plan`.
 
-    Subclasses set ``name``, ``kind`` ("acquisition" or "pre_acquisition") and ``RANGES``
+    Subclasses set ``name``, ``kind`` (a :class:`SkillKind`) and ``RANGES``
     (parameter -> :class:`Range`), and implement :meth:`plan` and :meth:`for_food`. Geometric
     parameters left as ``None`` are derived from the food item when planning.
     """
 
     name: ClassVar[str] = ""
-    kind: ClassVar[str] = ""
+    kind: ClassVar[SkillKind]
     RANGES: ClassVar[dict[str, Range]] = {}
 
     def __post_init__(self) -> None:

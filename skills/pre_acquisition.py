@@ -13,7 +13,7 @@ from typing import ClassVar
 import numpy as np
 
 from .acquisition import APPROACH_LIMIT_N, CONTACT_LIMIT_N, DIP_PITCH_RAD, EXTRACT_LIMIT_N, PLATE_CLEARANCE_M
-from .base import Range, Skill, dir2, frame_down, half_extent_along, rim_distance, toward_robot, unit, xy3
+from .base import Range, Skill, SkillKind, dir2, frame_down, half_extent_along, rim_distance, toward_robot, unit, xy3
 from .build import Key, PhaseBuilder
 from .errors import ParameterError
 from .food import FoodItem, Plate
@@ -48,7 +48,7 @@ class Push(Skill):
         limit_force_n: safety limit during the push, N.
     """
 
-    kind: ClassVar[str] = "pre_acquisition"
+    kind: ClassVar[SkillKind] = SkillKind.PRE_ACQUISITION
     direction: ClassVar[tuple[float, float]] = (1.0, 0.0)
     RANGES: ClassVar[dict[str, Range]] = {
         "distance_m": Range(0.0, 0.3, "m", open_lo=True),
@@ -165,7 +165,7 @@ class Cut(Skill):
     """
 
     name: ClassVar[str] = "cut"
-    kind: ClassVar[str] = "pre_acquisition"
+    kind: ClassVar[SkillKind] = SkillKind.PRE_ACQUISITION
     RANGES: ClassVar[dict[str, Range]] = {
         "line_angle_rad": Range(-2 * math.pi, 2 * math.pi, "rad"),
         "blade_reach_m": Range(0.005, 0.04, "m"),
@@ -256,7 +256,7 @@ class Flip(Skill):
     """
 
     name: ClassVar[str] = "flip"
-    kind: ClassVar[str] = "pre_acquisition"
+    kind: ClassVar[SkillKind] = SkillKind.PRE_ACQUISITION
     RANGES: ClassVar[dict[str, Range]] = {
         "sweep_m": Range(0.01, 0.12, "m"),
         "lift_m": Range(0.0, 0.05, "m"),

@@ -1,23 +1,35 @@
-"""The skill registry: names -> skill classes."""
+"""The skill registry: names -> skill classes, and the one list of action names.
+
+:data:`ACQUISITION` and :data:`PRE_ACQUISITION` are the action vocabularies of the whole project
+(the decision rule and SPANet-soft take them from here). ``ACQUISITION``'s order is SPANet's
+output order (skewer, scoop, twirl): index i of every predicted success vector is
+``ACQUISITION[i]``, and checkpoints record that order, so it must never change.
+"""
 from __future__ import annotations
 
 from .acquisition import Scoop, Skewer, Twirl
-from .base import Skill
+from .base import Skill, SkillKind
 from .errors import UnknownSkillError
 from .pre_acquisition import Cut, Flip, PushNegX, PushNegY, PushPosX, PushPosY
 
 _SKILLS: dict[str, type[Skill]] = {
     cls.name: cls for cls in (Skewer, Scoop, Twirl, PushPosX, PushNegX, PushPosY, PushNegY, Cut, Flip)
 }
-ACQUISITION = tuple(n for n, c in _SKILLS.items() if c.kind == "acquisition")
-PRE_ACQUISITION = tuple(n for n, c in _SKILLS.items() if c.kind == "pre_acquisition")
+#: Bite-acquisition action names in SPANet's output order.
+ACQUISITION: tuple[str, ...] = tuple(n for n, c in _SKILLS.items() if c.kind is SkillKind.ACQUISITION)
+#: Pre-acquisition action names (the candidates REPeat simulates), in the order ties are broken.
+PRE_ACQUISITION: tuple[str, ...] = tuple(n for n, c in _SKILLS.items() if c.kind is SkillKind.PRE_ACQUISITION)
 
 
-def available(kind: str | None = None) -> list[str]:
-    """Skill names, optionally only one kind ("acquisition" or "pre_acquisition")."""
-    if kind not in (None, "acquisition", "pre_acquisition"):
-        raise ValueError(f"kind = {kind!r}; allowed: None, 'acquisition', 'pre_acquisition'")
-    return [n for n, c in _SKILLS.items() if kind is None or c.kind == kind]
+def available(kind: SkillKind | str | None = None) -> list[str]:
+    """Skill names, optionally only one kind (a :class:`SkillKind` or its string value)."""
+    if kind is not None:
+        try:
+            kind = SkillKind(kind)
+        except ValueError:
+            allowed = ", ".join(repr(k.value) for k in SkillKind)
+            raise ValueError(f"kind = {kind!r}; allowed: None, {allowed}") from None
+    return [n for n, c in _SKILLS.items() if kind is None or c.kind is kind]
 
 
 def get(name: str) -> type[Skill]:

@@ -9,12 +9,13 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from skills import ENVIRONMENTS, FoodItem
+from skills import ACQUISITION, ENVIRONMENTS, FoodItem
 
 from .errors import SpanetInputError
 
-#: Output order of every success-rate vector (paper, "SPANet-soft": skewering, scooping, twirling).
-ACTIONS: tuple[str, ...] = ("skewer", "scoop", "twirl")
+#: Output order of every success-rate vector (paper, "SPANet-soft": skewering, scooping,
+#: twirling): :data:`skills.ACQUISITION` itself, the project's one list of action names.
+ACTIONS: tuple[str, ...] = ACQUISITION
 #: Environment one-hot order (paper: isolated / wall). Same order as :data:`skills.ENVIRONMENTS`.
 ENVIRONMENT_ORDER: tuple[str, ...] = tuple(ENVIRONMENTS)
 #: Bite-size one-hot order.
