@@ -20,6 +20,7 @@ from . import classifiers, footprint, palette, synthetic
 from .errors import (
     AdapterError,
     AdapterUnavailableError,
+    CameraFileError,
     DepthUnitError,
     InstanceError,
     ObservationError,
@@ -30,9 +31,11 @@ from .errors import (
 )
 from .observation import (
     D435_K,
+    CameraFile,
     Observation,
     depth_from_millimetres,
     intrinsics_matrix,
+    load_camera_file,
     load_depth,
     load_intrinsics,
     load_observation,
@@ -62,7 +65,8 @@ def __getattr__(name: str) -> Any:
 
 
 __all__ = [
-    "AdapterError", "AdapterUnavailableError", "D435_K", "DepthUnitError", "Instance", "InstanceError", "ItemContent",
+    "AdapterError", "AdapterUnavailableError", "CameraFile", "CameraFileError", "load_camera_file",
+    "D435_K", "DepthUnitError", "Instance", "InstanceError", "ItemContent",
     "Observation", "ObservationError", "PerceptionError", "PlateEstimate", "PlateNotFoundError",
     "QualityFlags", "Real2SimConfig", "Real2SimError", "SceneContent", "SceneState", "sim2real_camera", "SegmentConfig", "SyntheticPlateError", "classifiers",
     "depth_from_millimetres", "detect_plate", "footprint", "intrinsics_matrix", "load_depth",

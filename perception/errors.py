@@ -14,6 +14,22 @@ class DepthUnitError(ObservationError):
     """A depth map is in the wrong unit (e.g. millimetres passed where metres are expected)."""
 
 
+class CameraFileError(ObservationError):
+    """A camera file (intrinsics and ``camera_pose``) is unreadable, or a key is missing or bad.
+
+    The message is ``<path>: <what is wrong with key>; allowed: <what key may be>``.
+
+    Attributes:
+        path: the camera file.
+        key: the missing or bad key, or None when the file as a whole is wrong.
+        allowed: what the key (or the file) may be.
+    """
+
+    def __init__(self, path: object, key: str | None, problem: str, allowed: str) -> None:
+        self.path, self.key, self.allowed = str(path), key, allowed
+        super().__init__(f"{path}: {problem}; allowed: {allowed}")
+
+
 class InstanceError(PerceptionError, ValueError):
     """A segmentation instance has a bad mask or confidence."""
 

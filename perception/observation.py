@@ -13,17 +13,13 @@ from __future__ import annotations
 
 import json
 import math
+import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from .errors import DepthUnitError, ObservationError
-
-try:
-    import tomllib
-except ModuleNotFoundError:  # pragma: no cover - Python 3.10
-    import tomli as tomllib  # type: ignore[no-redef]
+from .errors import CameraFileError, DepthUnitError, ObservationError
 
 #: Valid depth of a RealSense D435 as FLAIR filters it: 50-1000 mm (reference/flair_skills.md).
 D435_MIN_DEPTH_M = 0.05
@@ -36,6 +32,23 @@ _MM_AS_M_THRESHOLD = 20.0
 def _readonly(a: np.ndarray) -> np.ndarray:
     a.setflags(write=False)
     return a
+
+
+_K_FORM = "[[fx, s, cx], [0, fy, cy], [0, 0, 1]] with fx, fy > 0"
+_RIGID_FORM = "orthonormal rotation (det +1), last row [0, 0, 0, 1]"
+
+
+def _is_pinhole(K: np.ndarray) -> bool:
+    """Whether a finite (3, 3) matrix has the pinhole form ``_K_FORM``."""
+    return bool(np.all(np.isfinite(K)) and K[0, 0] > 0 and K[1, 1] > 0 and np.allclose(K[2], (0, 0, 1))
+                and K[1, 0] == 0 and K[2, 0] == 0)
+
+
+def _is_rigid(T: np.ndarray) -> bool:
+    """Whether a (4, 4) matrix is a rigid transform (``_RIGID_FORM``)."""
+    R = T[:3, :3]
+    return bool(np.all(np.isfinite(T)) and np.allclose(T[3], (0, 0, 0, 1)) and np.allclose(R @ R.T, np.eye(3), atol=1e-4)
+                and np.linalg.det(R) > 0)
 
 
 @dataclass(frozen=True, eq=False)
@@ -86,15 +99,13 @@ class Observation:
         K = np.asarray(self.K, dtype=np.float64)
         if K.shape != (3, 3):
             raise ObservationError(f"K must be (3, 3), got {K.shape}")
-        if not (K[0, 0] > 0 and K[1, 1] > 0) or not np.allclose(K[2], (0, 0, 1)) or K[1, 0] != 0 or K[2, 0] != 0:
-            raise ObservationError(f"K must be [[fx, s, cx], [0, fy, cy], [0, 0, 1]] with fx, fy > 0, got {K.tolist()}")
+        if not _is_pinhole(K):
+            raise ObservationError(f"K must be {_K_FORM}, got {K.tolist()}")
         T = np.asarray(self.camera_pose, dtype=np.float64)
         if T.shape != (4, 4):
             raise ObservationError(f"camera_pose must be a (4, 4) transform T_plate_camera, got {T.shape}")
-        R = T[:3, :3]
-        if not np.all(np.isfinite(T)) or not np.allclose(T[3], (0, 0, 0, 1)) or not np.allclose(R @ R.T, np.eye(3), atol=1e-4) \
-                or np.linalg.det(R) < 0:
-            raise ObservationError("camera_pose must be a rigid transform: orthonormal rotation (det +1), last row [0, 0, 0, 1]")
+        if not _is_rigid(T):
+            raise ObservationError(f"camera_pose must be a rigid transform: {_RIGID_FORM}")
         if self.particle_spacing_m is not None:
             sp = float(self.particle_spacing_m)
             if not (math.isfinite(sp) and 0.0 < sp < 0.05):
@@ -276,62 +287,166 @@ def save_depth_png(path: str | Path, depth_m: np.ndarray) -> None:
         raise ObservationError(f"{path}: could not write depth PNG")
 
 
-def load_intrinsics(path: str | Path) -> tuple[np.ndarray, tuple[int, int] | None]:
-    """Intrinsics from JSON or TOML -> (K (3, 3), (width, height) or None).
+# -- the camera file --------------------------------------------------------------------------
+#: What each key of a camera file may be (error messages quote these).
+CAMERA_FILE_FORMATS = ".json or .toml"
+INTRINSICS_KEYS = "fx, fy, cx, cy (px; optionally width, height) or K (3 rows of 3, px)"
+_ALLOWED = {
+    "fx": "a finite number > 0, px",
+    "fy": "a finite number > 0, px",
+    "cx": "a finite number, px",
+    "cy": "a finite number, px",
+    "K": f"3 rows of 3 numbers, px, of the form {_K_FORM}",
+    "width": "an integer > 0, px, given together with height",
+    "height": "an integer > 0, px, given together with width",
+    "camera_pose": "the 4 x 4 transform T_plate_camera (camera frame -> plate frame) as 4 rows of 4 numbers, m: "
+                   + _RIGID_FORM,
+}
 
-    Accepted keys: ``fx, fy, cx, cy`` (optionally ``width, height``), or ``K`` as 3 rows of 3;
-    a ``[camera]`` table (the robots/configs layout) is looked into.
+
+@dataclass(frozen=True, eq=False)
+class CameraFile:
+    """What a camera file holds.
+
+    Attributes:
+        path: the file it was read from.
+        K: (3, 3) float64 pinhole intrinsics, px.
+        size: (width, height) the intrinsics are for, px; None when the file gives no size.
+        camera_pose: (4, 4) float64 T_plate_camera (camera frame -> plate frame), m; None when
+            the file has no ``camera_pose``.
+    """
+
+    path: Path
+    K: np.ndarray
+    size: tuple[int, int] | None
+    camera_pose: np.ndarray | None
+
+
+def load_camera_file(path: str | Path, *, require_pose: bool = False) -> CameraFile:
+    """Read a camera file: JSON or TOML intrinsics and the optional ``camera_pose``.
+
+    Keys: ``fx, fy, cx, cy`` (optionally ``width, height``) or ``K`` as 3 rows of 3, px, and
+    ``camera_pose``, the 4 x 4 T_plate_camera, m. A ``[camera]`` table (the robots/configs
+    layout) is looked into; ``camera_pose`` may be in it or at the top level, not both. Other
+    keys are ignored (a robot config's camera table has its name, mount and more).
+
+    Args:
+        path: the .json or .toml file.
+        require_pose: raise when the file has no ``camera_pose`` instead of returning None.
 
     Raises:
-        ObservationError: missing file, unknown format, missing or non-positive keys.
+        CameraFileError: missing or unparsable file, or a key missing or bad; the message names
+            the file, the key and what the key may be.
     """
     p = Path(path)
-    if not p.is_file():
-        raise ObservationError(f"{p}: no such intrinsics file")
-    text = p.read_text()
-    try:
-        if p.suffix.lower() == ".json":
-            data = json.loads(text)
-        elif p.suffix.lower() == ".toml":
-            data = tomllib.loads(text)
-        else:
-            raise ObservationError(f"{p}: intrinsics must be .json or .toml, got {p.suffix!r}")
-    except (json.JSONDecodeError, tomllib.TOMLDecodeError) as e:
-        raise ObservationError(f"{p}: cannot parse intrinsics: {e}") from None
-    if isinstance(data, dict) and "camera" in data and isinstance(data["camera"], dict):
-        data = data["camera"]
-    if not isinstance(data, dict):
-        raise ObservationError(f"{p}: intrinsics must be a table of keys")
-    if "K" in data:
-        K = np.asarray(data["K"], dtype=np.float64)
-        if K.shape != (3, 3):
-            raise ObservationError(f"{p}: K must be 3 rows of 3, got shape {K.shape}")
+    top = _read_camera_table(p)
+    table = top["camera"] if isinstance(top.get("camera"), dict) else top
+    if "K" in table:
+        K = _matrix(p, "K", table["K"], (3, 3))
+        if not _is_pinhole(K):
+            raise CameraFileError(p, "K", f"K = {K.tolist()} is not a pinhole matrix", _ALLOWED["K"])
     else:
-        missing = [k for k in ("fx", "fy", "cx", "cy") if k not in data]
+        missing = [k for k in ("fx", "fy", "cx", "cy") if k not in table]
         if missing:
-            raise ObservationError(f"{p}: intrinsics need fx, fy, cx, cy (or K); missing {', '.join(missing)}")
-        vals = {k: float(data[k]) for k in ("fx", "fy", "cx", "cy")}
-        if not all(math.isfinite(v) for v in vals.values()) or vals["fx"] <= 0 or vals["fy"] <= 0:
-            raise ObservationError(f"{p}: fx and fy must be finite and > 0 px, got {vals['fx']}, {vals['fy']}")
-        K = intrinsics_matrix(vals["fx"], vals["fy"], vals["cx"], vals["cy"])
-    size = None
-    if "width" in data and "height" in data:
-        size = (int(data["width"]), int(data["height"]))
-    return K, size
+            raise CameraFileError(p, missing[0], f"missing {', '.join(missing)}", INTRINSICS_KEYS)
+        fx, fy = (_number(p, k, table[k], positive=True) for k in ("fx", "fy"))
+        cx, cy = (_number(p, k, table[k]) for k in ("cx", "cy"))
+        K = intrinsics_matrix(fx, fy, cx, cy)
+    return CameraFile(p, K, _size(p, table), _pose(p, top, table, require_pose))
 
 
-def load_observation(rgb_path: str | Path, depth_path: str | Path, intrinsics_path: str | Path,
-                     camera_pose: np.ndarray) -> Observation:
-    """Read a colour image, a depth file and intrinsics into an :class:`Observation`.
+def _read_camera_table(p: Path) -> dict:
+    if not p.is_file():
+        raise CameraFileError(p, None, "no such camera file", f"a {CAMERA_FILE_FORMATS} file")
+    suffix = p.suffix.lower()
+    if suffix not in (".json", ".toml"):
+        raise CameraFileError(p, None, f"a camera file cannot be {suffix or 'without suffix'!r}", CAMERA_FILE_FORMATS)
+    try:
+        data = json.loads(p.read_text()) if suffix == ".json" else tomllib.loads(p.read_text())
+    except (json.JSONDecodeError, tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        raise CameraFileError(p, None, f"cannot parse the file: {e}", f"valid {suffix[1:].upper()}") from None
+    if not isinstance(data, dict):
+        raise CameraFileError(p, None, f"the file holds a {type(data).__name__}, not a table of keys",
+                              f"a table with {INTRINSICS_KEYS} and camera_pose")
+    return data
+
+
+def _number(p: Path, key: str, v: object, positive: bool = False) -> float:
+    ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and (v > 0 or not positive)
+    if not ok:
+        raise CameraFileError(p, key, f"{key} = {v!r}", _ALLOWED[key])
+    return float(v)  # type: ignore[arg-type]
+
+
+def _matrix(p: Path, key: str, v: object, shape: tuple[int, int]) -> np.ndarray:
+    rows = v if isinstance(v, list) and all(isinstance(r, list) for r in v) else None
+    if rows is None or any(isinstance(x, bool) or not isinstance(x, (int, float)) for r in rows for x in r):
+        raise CameraFileError(p, key, f"{key} = {v!r} is not rows of numbers", _ALLOWED[key])
+    lengths = sorted({len(r) for r in rows})
+    if len(lengths) != 1 or (len(rows), lengths[0]) != shape:
+        got = "no rows" if not rows else f"{len(rows)} rows of " + " or ".join(map(str, lengths))
+        raise CameraFileError(p, key, f"{key} has {got}, not {shape[0]} x {shape[1]}", _ALLOWED[key])
+    return np.asarray(rows, dtype=np.float64)
+
+
+def _size(p: Path, table: dict) -> tuple[int, int] | None:
+    given = [k for k in ("width", "height") if k in table]
+    if not given:
+        return None
+    if len(given) == 1:
+        other = "height" if given[0] == "width" else "width"
+        raise CameraFileError(p, other, f"{given[0]} without {other}", _ALLOWED[other])
+    for k in ("width", "height"):
+        v = table[k]
+        if isinstance(v, bool) or not isinstance(v, int) or v <= 0:
+            raise CameraFileError(p, k, f"{k} = {v!r}", _ALLOWED[k])
+    return int(table["width"]), int(table["height"])
+
+
+def _pose(p: Path, top: dict, table: dict, required: bool) -> np.ndarray | None:
+    if table is not top and "camera_pose" in top and "camera_pose" in table:
+        raise CameraFileError(p, "camera_pose", "camera_pose is both in [camera] and at the top level",
+                              "one camera_pose: " + _ALLOWED["camera_pose"])
+    v = table.get("camera_pose", top.get("camera_pose"))
+    if v is None:
+        if required:
+            raise CameraFileError(p, "camera_pose", "missing camera_pose", _ALLOWED["camera_pose"])
+        return None
+    T = _matrix(p, "camera_pose", v, (4, 4))
+    if not _is_rigid(T):
+        raise CameraFileError(p, "camera_pose", "camera_pose is not a rigid transform", _ALLOWED["camera_pose"])
+    return T
+
+
+def load_intrinsics(path: str | Path) -> tuple[np.ndarray, tuple[int, int] | None]:
+    """The intrinsics of a camera file (:func:`load_camera_file`) -> (K (3, 3), px; (width, height) px or None).
 
     Raises:
+        CameraFileError: as :func:`load_camera_file`.
+    """
+    cam = load_camera_file(path)
+    return cam.K, cam.size
+
+
+def load_observation(rgb_path: str | Path, depth_path: str | Path, camera_path: str | Path,
+                     camera_pose: np.ndarray | None = None) -> Observation:
+    """Read a colour image, a depth file and a camera file into an :class:`Observation`.
+
+    Args:
+        rgb_path, depth_path: as :func:`load_rgb` and :func:`load_depth`.
+        camera_path: the camera file (:func:`load_camera_file`).
+        camera_pose: (4, 4) T_plate_camera, m; None takes the camera file's ``camera_pose``,
+            which the file must then have.
+
+    Raises:
+        CameraFileError: as :func:`load_camera_file`.
         ObservationError: as the loaders, or when the image size disagrees with the intrinsics.
     """
+    cam = load_camera_file(camera_path, require_pose=camera_pose is None)
     rgb, depth = load_rgb(rgb_path), load_depth(depth_path)
-    K, size = load_intrinsics(intrinsics_path)
-    if size is not None and size != (rgb.shape[1], rgb.shape[0]):
-        raise ObservationError(f"image is {rgb.shape[1]}x{rgb.shape[0]} but the intrinsics are for {size[0]}x{size[1]}")
-    return Observation(rgb, depth, K, camera_pose)
+    if cam.size is not None and cam.size != (rgb.shape[1], rgb.shape[0]):
+        raise ObservationError(f"image is {rgb.shape[1]}x{rgb.shape[0]} but the intrinsics are for {cam.size[0]}x{cam.size[1]}")
+    return Observation(rgb, depth, cam.K, cam.camera_pose if camera_pose is None else camera_pose)
 
 
 def look_at_pose(eye_m, target_m, up=(1.0, 0.0, 0.0)) -> np.ndarray:

@@ -37,8 +37,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     d.set_defaults(func=run_demo)
     p = sub.add_parser("plan", help="the REPeat loop on your own RGB-D observation",
                        description="Run REPeat on an RGB image, a depth image (16-bit PNG in mm or .npy in m) "
-                                   "and a camera file (JSON/TOML with fx, fy, cx, cy[, width, height] and "
-                                   "camera_pose: the 4x4 camera-to-plate transform).")
+                                   "and a camera file (JSON/TOML with fx, fy, cx, cy[, width, height] or K, and "
+                                   "camera_pose: the 4x4 camera-to-plate transform, m).")
     p.add_argument("--rgb", required=True)
     p.add_argument("--depth", required=True)
     p.add_argument("--camera", required=True)
@@ -104,24 +104,6 @@ def run_demo(args) -> int:
     return _run(obs, args)
 
 
-def _camera_pose(path: Path):
-    import numpy as np
-
-    text = path.read_text()
-    if path.suffix.lower() == ".json":
-        d = json.loads(text)
-    else:
-        import tomllib
-
-        d = tomllib.loads(text)
-    if "camera_pose" not in d:
-        raise UsageError(f"{path}: missing key camera_pose (a 4x4 camera-to-plate transform, metres)")
-    T = np.asarray(d["camera_pose"], dtype=float)
-    if T.shape != (4, 4):
-        raise UsageError(f"{path}: camera_pose must be 4x4, got shape {T.shape}")
-    return T
-
-
 def run_plan(args) -> int:
     import perception
 
@@ -129,7 +111,10 @@ def run_plan(args) -> int:
         if not Path(getattr(args, name)).is_file():
             raise UsageError(f"--{name} {getattr(args, name)}: no such file")
     try:
-        obs = perception.load_observation(args.rgb, args.depth, args.camera, _camera_pose(Path(args.camera)))
+        # No pose passed: the camera file's camera_pose is taken, and a file without one is an error.
+        obs = perception.load_observation(args.rgb, args.depth, args.camera)
+    except perception.CameraFileError as e:
+        raise UsageError(f"--camera {e}") from None
     except perception.PerceptionError as e:
         raise UsageError(str(e)) from None
     return _run(obs, args)
