@@ -24,13 +24,15 @@ from skills import FOOD_CLASSES
 FEATURE_SCALE = np.array([8.0, 5.0, 5.0, 1.5])
 
 
-def _lab(rgb_u8: np.ndarray) -> np.ndarray:
+def to_lab(rgb_u8: np.ndarray) -> np.ndarray:
+    """CIE L*a*b* of an (H, W, 3) uint8 RGB image: (H, W, 3) float32, L* in [0, 100]."""
     import cv2
 
     return cv2.cvtColor(rgb_u8.astype(np.float32) / 255.0, cv2.COLOR_RGB2LAB)
 
 
-def _highpass(L: np.ndarray) -> np.ndarray:
+def highpass(L: np.ndarray) -> np.ndarray:
+    """Texture: L* minus its Gaussian blur (sigma 2 px), (H, W) float32, same units as L*."""
     import cv2
 
     return L - cv2.GaussianBlur(L, (0, 0), 2.0)
@@ -43,7 +45,7 @@ def features(rgb: np.ndarray, mask: np.ndarray, lab: np.ndarray | None = None, h
     m = np.asarray(mask, bool)
     if not m.any():
         raise ValueError("features of an empty mask")
-    lab = _lab(rgb) if lab is None else lab
+    lab = to_lab(rgb) if lab is None else lab
     rows, cols = np.nonzero(m)
     r0, r1 = max(rows.min() - 6, 0), rows.max() + 7
     c0, c1 = max(cols.min() - 6, 0), cols.max() + 7

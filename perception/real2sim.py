@@ -31,116 +31,12 @@ import numpy as np
 from skills import FOOD_CLASSES, FoodItem, Plate
 
 from . import classifiers
+from .content import ItemContent, QualityFlags, SceneContent
 from .errors import PlateNotFoundError, Real2SimError
 from .footprint import PlateGrid, clearances, min_area_rect
 from .mesh import heightfield_mesh, remove_diagonal_touches, sample_particles
 from .observation import Observation
 from .segment import Instance, detect_plate
-
-
-@dataclass(frozen=True)
-class QualityFlags:
-    """How much of an item was observed.
-
-    Attributes:
-        pixels: mask pixels.
-        depth_holes: mask pixels without depth, filled from their nearest valid neighbour.
-        filled_cells: footprint cells no pixel landed in (closed gaps), of ``cells``.
-        cells: footprint cells.
-        touches_border: the mask reaches the image border (the item may be cut off).
-        single_pixel: the mask is one pixel (extent and volume are one pixel's footprint).
-        plate_found: False when no plate plane was found and z = 0 of the plate frame was used.
-    """
-
-    pixels: int
-    depth_holes: int
-    filled_cells: int
-    cells: int
-    touches_border: bool
-    single_pixel: bool
-    plate_found: bool = True
-
-    @property
-    def hole_fraction(self) -> float:
-        return self.depth_holes / self.pixels if self.pixels else 0.0
-
-
-@dataclass(frozen=True, eq=False)
-class ItemContent:
-    """One reconstructed item.
-
-    Attributes:
-        item: the skills.FoodItem (plate frame).
-        preset: mpm.foods preset name (the food class).
-        positions_m: (N, 3) particle positions, plate frame, m.
-        colors: (N, 3) particle RGB in [0, 1] from the image.
-        particle_volume_m3: rest volume of each particle (mesh volume / N), m^3.
-        mesh: the watertight trimesh.Trimesh (plate frame), or None if meshing was skipped.
-        footprint: (n, n) bool footprint on ``grid``; heights_m: (n, n) float32 heights, m.
-        quality: :class:`QualityFlags`.
-        confidence: the segmenter's confidence.
-    """
-
-    item: FoodItem
-    preset: str
-    positions_m: np.ndarray
-    colors: np.ndarray
-    particle_volume_m3: float
-    mesh: object
-    footprint: np.ndarray
-    heights_m: np.ndarray
-    quality: QualityFlags
-    confidence: float = 1.0
-
-
-@dataclass(frozen=True, eq=False)
-class SceneContent:
-    """What an mpm.Scene needs from Real2Sim: items with particles, on a plate.
-
-    Attributes:
-        items: reconstructed items, in instance order.
-        plate: the plate (skills.Plate; the plate frame is the scene frame at ``add_to``'s center).
-        grid: the plate-plane grid of the footprints.
-        dx_m: the grid spacing the particle densities refer to, m.
-    """
-
-    items: tuple[ItemContent, ...]
-    plate: Plate
-    grid: PlateGrid
-    dx_m: float
-
-    @property
-    def food_items(self) -> tuple[FoodItem, ...]:
-        return tuple(c.item for c in self.items)
-
-    @property
-    def n_particles(self) -> int:
-        return int(sum(len(c.positions_m) for c in self.items))
-
-    def bounds(self, margin_m: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-        """(lower (3,), upper (3,)) of all particles, plate frame, m, grown by margin_m."""
-        if not self.items:
-            r = self.plate.radius_m
-            return np.array([-r, -r, 0.0]) - margin_m, np.array([r, r, 0.0]) + margin_m
-        p = np.concatenate([c.positions_m for c in self.items])
-        return p.min(axis=0) - margin_m, p.max(axis=0) + margin_m
-
-    def add_to(self, scene, center_m=(0.0, 0.0, 0.0)) -> list:
-        """Add every item's particles to an unbuilt ``mpm.Scene`` whose plate frame is at center_m.
-
-        Each item goes in as its food preset (composites keep their component mix) and then
-        takes its particles' image colours. Returns the mpm Body of each item.
-        """
-        import mpm
-
-        bodies = []
-        c = np.asarray(center_m, dtype=float)
-        for it in self.items:
-            preset = mpm.foods.get(it.preset)
-            body = scene.add_food(preset, positions=it.positions_m + c, particle_volume_m3=it.particle_volume_m3)
-            scene.set_colors(it.colors, body)
-            bodies.append(body)
-        return bodies
 
 
 def _fill_holes(depth: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, int]:
@@ -206,16 +102,41 @@ def real2sim(observation: Observation, instances: list[Instance], plate: Plate |
     Raises:
         Real2SimError: unknown label, empty mask, mask of the wrong shape, or no valid depth.
     """
-    import cv2
+    cfg = _config(config, overrides)
+    plate = plate or Plate()
+    obs = observation
+    _check_instances(obs, instances)
+    support = _support_plane(obs, plate)
+    cell = cfg.cell_m or max(2.5e-4, support.z_camera_m / obs.fx)
+    grid = PlateGrid(cell_m=cell, half_m=plate.radius_m + 0.03)
+    prints = [_footprint(obs, inst, grid, support) for inst in instances]
+    # the paper's volume estimate, mean height x footprint area (crumbs cannot stand as walls)
+    heights = [max(float(f.heights_m[f.cells].mean()), 1e-4) for f in prints]
+    vols = [h * float(f.cells.sum()) * cell * cell for h, f in zip(heights, prints, strict=True)]
+    cl = clearances([f.cells for f in prints], grid, plate.radius_m, walls=[classifiers.can_be_a_wall(v) for v in vols])
+    rng = np.random.default_rng(cfg.seed)
+    rgb = obs.rgb.reshape(-1, 3).astype(np.float64) / 255.0
+    out = []
+    for k, (inst, fp, c) in enumerate(zip(instances, prints, cl, strict=True)):
+        item = _food_item(k, inst, fp, grid, heights[k], vols[k], c, cfg)
+        pos, cols_rgb, pvol, mesh = _particles(inst, fp, grid, rgb, cfg, rng) if cfg.make_particles else (
+            np.zeros((0, 3)), np.zeros((0, 3)), 0.0, None)
+        out.append(ItemContent(item, inst.label, pos, cols_rgb, pvol, mesh, fp.cells, fp.heights_m, fp.quality,
+                               float(inst.confidence)))
+    return SceneContent(tuple(out), plate, grid, float(cfg.dx_m))
 
+
+def _config(config: Real2SimConfig | None, overrides: dict) -> Real2SimConfig:
     cfg = config or Real2SimConfig()
     if overrides:
         bad = set(overrides) - set(Real2SimConfig.__dataclass_fields__)
         if bad:
             raise Real2SimError(f"unknown real2sim options {sorted(bad)}; allowed: {', '.join(Real2SimConfig.__dataclass_fields__)}")
         cfg = Real2SimConfig(**{**cfg.__dict__, **overrides})
-    plate = plate or Plate()
-    obs = observation
+    return cfg
+
+
+def _check_instances(obs: Observation, instances: list[Instance]) -> None:
     for k, inst in enumerate(instances):
         if inst.label not in FOOD_CLASSES:
             raise Real2SimError(f"instance {k} has label {inst.label!r}, not a food class; allowed: {', '.join(FOOD_CLASSES)}")
@@ -223,89 +144,115 @@ def real2sim(observation: Observation, instances: list[Instance], plate: Plate |
             raise Real2SimError(f"instance {k} mask is {inst.mask.shape}, the image is {(obs.height, obs.width)}")
         if not inst.mask.any():
             raise Real2SimError(f"instance {k} ({inst.label}) has an empty mask")
+
+
+@dataclass(frozen=True)
+class _Support:
+    """The plane food heights are measured from: unit normal (3,) and offset (height of a plate
+    frame point p is p . normal + offset_m), whether the plate was found, and the median depth
+    of the plate (or of the frame) in the camera, m."""
+
+    normal: np.ndarray
+    offset_m: float
+    found: bool
+    z_camera_m: float
+
+
+def _support_plane(obs: Observation, plate: Plate) -> _Support:
     try:
         est = detect_plate(obs, plate)
-        normal, offset, plate_found = est.normal, est.offset_m, True
-        z_plate = float(np.median(obs.depth[est.inliers]))
+        return _Support(est.normal, est.offset_m, True, float(np.median(obs.depth[est.inliers])))
     except PlateNotFoundError:
-        normal, offset, plate_found = np.array([0.0, 0.0, 1.0]), 0.0, False
-        z_plate = float(np.median(obs.depth[obs.valid])) if obs.valid.any() else 0.4
-    cell = cfg.cell_m or max(2.5e-4, z_plate / obs.fx)
-    grid = PlateGrid(cell_m=cell, half_m=plate.radius_m + 0.03)
-    X, Y = grid.centers()
-    per = []
-    for inst in instances:
-        m = inst.mask
-        depth, holes = _fill_holes(obs.depth.astype(np.float64), m)
-        P = obs.points_plate(depth)[m]
-        h = np.maximum(P @ normal + offset, 0.0)
-        pix = np.flatnonzero(m.ravel())
-        i, j, ok = grid.index(P[:, :2])
-        fp = np.zeros(grid.shape, bool)
-        hmap = np.full(grid.shape, -1.0)
-        src = np.full(grid.shape, -1, np.int64)
-        flat = i[ok] * grid.n + j[ok]
-        order = np.argsort(h[ok])  # highest last: a cell keeps its highest point
-        hmap.ravel()[flat[order]] = h[ok][order]
-        src.ravel()[flat[order]] = pix[ok][order]
-        fp.ravel()[flat] = True
-        if not fp.any():
-            raise Real2SimError(f"instance {inst.label!r} lies outside the plate (more than 3 cm beyond its rim)")
-        observed = fp.copy()
-        if fp.sum() > 1:
-            closed = cv2.morphologyEx(fp.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8)).astype(bool)
-            fp = remove_diagonal_touches(closed | fp)
-        missing = fp & ~observed
-        if missing.any():
-            _, lab = cv2.distanceTransformWithLabels((~observed).astype(np.uint8), cv2.DIST_L2, 5, labelType=cv2.DIST_LABEL_PIXEL)
-            oy, ox = np.nonzero(observed)
-            idx = np.zeros(lab.max() + 1, np.int64)
-            idx[lab[observed]] = np.arange(len(oy))
-            my, mx = np.nonzero(missing)
-            k = idx[lab[my, mx]]
-            hmap[my, mx] = hmap[oy[k], ox[k]]
-            src[my, mx] = src[oy[k], ox[k]]
-        hmap = np.where(fp, np.maximum(hmap, 0.0), 0.0).astype(np.float32)
-        q = QualityFlags(int(m.sum()), holes, int(missing.sum()), int(fp.sum()),
-                         inst.touches_border, int(m.sum()) == 1, plate_found)
-        per.append((inst, fp, hmap, src, q))
-    # the paper's volume estimate, mean height x footprint area (crumbs cannot stand as walls)
-    heights = [max(float(p[2][p[1]].mean()), 1e-4) for p in per]
-    vols = [h * float(p[1].sum()) * cell * cell for h, p in zip(heights, per)]
-    cl = clearances([p[1] for p in per], grid, plate.radius_m, walls=[classifiers.can_be_a_wall(v) for v in vols])
-    rng = np.random.default_rng(cfg.seed)
-    out = []
-    rgb = obs.rgb.reshape(-1, 3).astype(np.float64) / 255.0
-    for k, ((inst, fp, hmap, src, q), c) in enumerate(zip(per, cl)):
-        rows, cols = np.nonzero(fp)
-        xy = grid.cell_xy(rows, cols)
-        rect = min_area_rect(xy, cell)
-        height, volume = heights[k], vols[k]
-        resting = "on_side" if inst.label == "banana" and height > 1.2 * rect.width_m else "flat"
-        cen = xy.mean(axis=0)
-        item = FoodItem(
-            food_class=inst.label, centroid_m=(float(cen[0]), float(cen[1]), 0.0), major_axis_rad=rect.angle_rad,
-            extent_m=(rect.length_m, rect.width_m), height_m=height, volume_m3=volume,
-            environment=classifiers.environment(c[0], c[1], cfg.environment_margin_m),
-            bite_sized=classifiers.bite_sized(volume, rect.length_m), resting=resting, item_id=k,
-        )
-        pos = np.zeros((0, 3))
-        cols_rgb = np.zeros((0, 3))
-        pvol = 0.0
-        mesh = None
-        if cfg.make_particles:
-            import mpm
+        z = float(np.median(obs.depth[obs.valid])) if obs.valid.any() else 0.4
+        return _Support(np.array([0.0, 0.0, 1.0]), 0.0, False, z)
 
-            r0, r1, c0, c1 = rows.min(), rows.max() + 1, cols.min(), cols.max() + 1
-            origin = (-grid.half_m + c0 * cell, -grid.half_m + r0 * cell)
-            mesh = heightfield_mesh(hmap[r0:r1, c0:c1], fp[r0:r1, c0:c1], origin, cell)
-            ppc = cfg.particles_per_cell or mpm.foods.get(inst.label).particles_per_cell
-            spacing = cfg.dx_m / ppc ** (1.0 / 3.0)
-            pos = sample_particles(mesh, spacing, rng)
-            pi, pj, _ = grid.index(pos[:, :2])
-            s = src[pi, pj]
-            s = np.where(s >= 0, s, int(src[fp][0]))
-            cols_rgb = rgb[s]
-            pvol = float(mesh.volume) / len(pos)
-        out.append(ItemContent(item, inst.label, pos, cols_rgb, pvol, mesh, fp, hmap, q, float(inst.confidence)))
-    return SceneContent(tuple(out), plate, grid, float(cfg.dx_m))
+
+@dataclass(frozen=True, eq=False)
+class _Footprint:
+    """One instance on the plate-plane grid: cells (n, n) bool, the highest point's height per
+    cell, m (float32, 0 outside), the image pixel each cell took its colour from (flat index),
+    and how much of it was observed."""
+
+    cells: np.ndarray
+    heights_m: np.ndarray
+    source_pixel: np.ndarray
+    quality: QualityFlags
+
+
+def _footprint(obs: Observation, inst: Instance, grid: PlateGrid, support: _Support) -> _Footprint:
+    """Project an instance's pixels onto the grid; close one-cell gaps, which take the height and
+    colour of their nearest observed cell."""
+    import cv2
+
+    m = inst.mask
+    depth, holes = _fill_holes(obs.depth.astype(np.float64), m)
+    P = obs.points_plate(depth)[m]
+    h = np.maximum(P @ support.normal + support.offset_m, 0.0)
+    pix = np.flatnonzero(m.ravel())
+    i, j, ok = grid.index(P[:, :2])
+    fp = np.zeros(grid.shape, bool)
+    hmap = np.full(grid.shape, -1.0)
+    src = np.full(grid.shape, -1, np.int64)
+    flat = i[ok] * grid.n + j[ok]
+    order = np.argsort(h[ok])  # highest last: a cell keeps its highest point
+    hmap.ravel()[flat[order]] = h[ok][order]
+    src.ravel()[flat[order]] = pix[ok][order]
+    fp.ravel()[flat] = True
+    if not fp.any():
+        raise Real2SimError(f"instance {inst.label!r} lies outside the plate (more than 3 cm beyond its rim)")
+    observed = fp.copy()
+    if fp.sum() > 1:
+        closed = cv2.morphologyEx(fp.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8)).astype(bool)
+        fp = remove_diagonal_touches(closed | fp)
+    missing = fp & ~observed
+    if missing.any():
+        _, lab = cv2.distanceTransformWithLabels((~observed).astype(np.uint8), cv2.DIST_L2, 5, labelType=cv2.DIST_LABEL_PIXEL)
+        oy, ox = np.nonzero(observed)
+        idx = np.zeros(lab.max() + 1, np.int64)
+        idx[lab[observed]] = np.arange(len(oy))
+        my, mx = np.nonzero(missing)
+        k = idx[lab[my, mx]]
+        hmap[my, mx] = hmap[oy[k], ox[k]]
+        src[my, mx] = src[oy[k], ox[k]]
+    hmap = np.where(fp, np.maximum(hmap, 0.0), 0.0).astype(np.float32)
+    q = QualityFlags(int(m.sum()), holes, int(missing.sum()), int(fp.sum()),
+                     inst.touches_border, int(m.sum()) == 1, support.found)
+    return _Footprint(fp, hmap, src, q)
+
+
+def _food_item(k: int, inst: Instance, fp: _Footprint, grid: PlateGrid, height_m: float, volume_m3: float,
+               clearance: tuple[float, float], cfg: Real2SimConfig) -> FoodItem:
+    """The skills.FoodItem of a footprint: pose and extent from its minimum-area rectangle,
+    environment and bite size from the classifiers."""
+    rows, cols = np.nonzero(fp.cells)
+    xy = grid.cell_xy(rows, cols)
+    rect = min_area_rect(xy, grid.cell_m)
+    resting = "on_side" if inst.label == "banana" and height_m > 1.2 * rect.width_m else "flat"
+    cen = xy.mean(axis=0)
+    return FoodItem(
+        food_class=inst.label, centroid_m=(float(cen[0]), float(cen[1]), 0.0), major_axis_rad=rect.angle_rad,
+        extent_m=(rect.length_m, rect.width_m), height_m=height_m, volume_m3=volume_m3,
+        environment=classifiers.environment(clearance[0], clearance[1], cfg.environment_margin_m),
+        bite_sized=classifiers.bite_sized(volume_m3, rect.length_m), resting=resting, item_id=k,
+    )
+
+
+def _particles(inst: Instance, fp: _Footprint, grid: PlateGrid, rgb: np.ndarray, cfg: Real2SimConfig,
+               rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, float, object]:
+    """Template mesh of the footprint's heightfield, particles sampled in it at the food
+    preset's density, coloured from the image: (positions (N, 3) m, colours (N, 3) in [0, 1],
+    particle volume m^3, the trimesh)."""
+    import mpm
+
+    cell = grid.cell_m
+    rows, cols = np.nonzero(fp.cells)
+    r0, r1, c0, c1 = rows.min(), rows.max() + 1, cols.min(), cols.max() + 1
+    origin = (-grid.half_m + c0 * cell, -grid.half_m + r0 * cell)
+    mesh = heightfield_mesh(fp.heights_m[r0:r1, c0:c1], fp.cells[r0:r1, c0:c1], origin, cell)
+    ppc = cfg.particles_per_cell or mpm.foods.get(inst.label).particles_per_cell
+    spacing = cfg.dx_m / ppc ** (1.0 / 3.0)
+    pos = sample_particles(mesh, spacing, rng)
+    pi, pj, _ = grid.index(pos[:, :2])
+    s = fp.source_pixel[pi, pj]
+    s = np.where(s >= 0, s, int(fp.source_pixel[fp.cells][0]))
+    return pos, rgb[s], float(mesh.volume) / len(pos), mesh

@@ -30,7 +30,7 @@ import numpy as np
 from skills import Plate
 
 from .errors import InstanceError, PlateNotFoundError
-from .foodclass import Prototypes, _highpass, _lab, features, palette_prototypes
+from .foodclass import Prototypes, features, highpass, palette_prototypes, to_lab
 from .observation import Observation
 
 FOOD_HEIGHT_M = 0.003
@@ -196,7 +196,7 @@ def food_mask(obs: Observation, est: PlateEstimate) -> np.ndarray:
     h = est.height_m
     mask = est.region & obs.valid & (h > FOOD_HEIGHT_M) & (h < 0.15)
     if est.inliers.any():
-        lab = _lab(obs.rgb)
+        lab = to_lab(obs.rgb)
         ref = np.median(lab[est.inliers], axis=0)
         de = np.linalg.norm(lab - ref, axis=-1)
         mask |= est.region & obs.valid & (h > COLOUR_FOOD_HEIGHT_M) & (de > COLOUR_DELTA_E)
@@ -252,8 +252,8 @@ def segment(obs: Observation, config: SegmentConfig | None = None) -> list[Insta
             from .sim2real import rendered_prototypes
 
             protos = rendered_prototypes(round(zc / obs.fx, 5), round(obs.particle_spacing_m, 5))
-    labimg = _lab(obs.rgb)
-    hp = _highpass(labimg[..., 0])
+    labimg = to_lab(obs.rgb)
+    hp = highpass(labimg[..., 0])
     pix_d = _pixel_distances(labimg, hp, protos)
     out = []
     for k in keep:

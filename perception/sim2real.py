@@ -53,7 +53,7 @@ def _as_scene(state):
     """An unbuilt mpm.Scene holding the particles of a SceneState or a real2sim SceneContent."""
     import mpm
 
-    from .real2sim import SceneContent
+    from .content import SceneContent
 
     if isinstance(state, SceneContent):
         lo, hi = state.bounds(0.03)
