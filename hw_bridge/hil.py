@@ -181,7 +181,7 @@ class HilRun:
 def prepare(robot_name: str, skill: str):
     """Robot, plan (the skill's representative food at the plate centre) and validation report."""
     import robots
-    from robots.matrix import food_at, plan_skill
+    from robots.validation_cases import food_at, plan_skill
 
     robot = robots.load(robot_name)
     plan = plan_skill(skill, food_at(skill, 0.0, 0.0, 0.0), robot.plate)

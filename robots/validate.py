@@ -21,9 +21,9 @@ import numpy as np
 from skills import Plate, SkillPlan
 from skills.geometry import matrix_from_quat
 
+from .errors import TrajectoryError
 from .ik import TipIK
 from .robot import Robot
-from .errors import TrajectoryError
 from .timing import JointTrajectory, parameterize
 from .transforms import Transform
 
@@ -222,20 +222,52 @@ class Validator:
                              f"with {self._names[g2]} by {-1e3 * dist:.1f} mm", t_s=t, value=dist, limit=0.0))
 
     def validate(self, plan: SkillPlan, plate: Plate | None = None, q_start: np.ndarray | None = None) -> ValidationReport:
+        """Validate ``plan`` in four named stages: :meth:`_solve_path` (IK at every waypoint),
+        :meth:`_time_parameterize` (ruckig), :meth:`_check_geometry` (dense collision,
+        clearance and tip-path checks) and :meth:`_check_limits` (joint positions, velocity,
+        acceleration, jerk)."""
         r = self.robot
         timings: dict[str, float] = {}
         t0 = time.perf_counter()
         plate = plate if plate is not None else r.plate
         s = plan.stacked()
-        N = len(s["t_s"])
-        Rp = plate.rotation()
         pos_b = plate.to_base(s["tip_pos_m"])
         violations: list[Violation] = []
-        names = r.joints
-        lim = r.limits
 
-        # 1. IK along the path.
-        Q = np.zeros((N, len(names)))
+        ik = self._solve_path(plan, s, plate.rotation(), pos_b, q_start, violations)
+        timings["ik"] = time.perf_counter() - t0
+        t1 = time.perf_counter()
+        traj = self._time_parameterize(ik.q, s["t_s"], plan, violations)
+        timings["timing"] = time.perf_counter() - t1
+        t2 = time.perf_counter()
+        geo = self._check_geometry(traj, plan, s["phase_index"], pos_b, violations)
+        lim = self._check_limits(traj, violations)
+        timings["check"] = time.perf_counter() - t2
+        timings["total"] = time.perf_counter() - t0
+
+        names, limits = r.joints, r.limits
+        return ValidationReport(
+            robot=r.name, skill=plan.skill, feasible=not violations, reasons=_reasons(violations),
+            violations=tuple(violations), n_waypoints=len(s["t_s"]), ik_pos_err_m=ik.pos_err_m,
+            ik_rot_err_rad=ik.rot_err_rad, ik_iterations=ik.iterations,
+            tip_deviation_m=max(geo.deviation_per_phase_m.values(), default=0.0),
+            tip_deviation_per_phase_m=geo.deviation_per_phase_m, min_clearance_m=geo.clearance_m,
+            clearance_margin_m=min(geo.clearance_m.values()) - REQUIRED_CLEARANCE_M,
+            joint_limit_margin=lim.position_margin, peak_qd=lim.peaks["qd"], peak_qdd=lim.peaks["qdd"],
+            peak_qddd=lim.peaks["qddd"], limit_qd=dict(zip(names, map(float, limits.velocity), strict=True)),
+            limit_qdd=dict(zip(names, map(float, limits.acceleration), strict=True)),
+            limit_qddd=dict(zip(names, map(float, limits.jerk), strict=True)), duration_s=traj.duration_s,
+            planned_duration_s=plan.duration_s, stretched_segments=int(np.sum(traj.stretched)), timings_s=timings,
+            trajectory=traj,
+        )
+
+    def _solve_path(self, plan: SkillPlan, s: dict, Rp: np.ndarray, pos_b: np.ndarray,
+                    q_start: np.ndarray | None, violations: list[Violation]) -> _PathIK:
+        """IK at every waypoint, warm-started along the path (the first one globally, from
+        seeded postures, unless ``q_start`` is given); unreachable waypoints become violations."""
+        r = self.robot
+        N = len(s["t_s"])
+        Q = np.zeros((N, len(r.joints)))
         pe, re_, its = np.zeros(N), np.zeros(N), np.zeros(N, dtype=int)
         q = r.home.copy() if q_start is None else np.asarray(q_start, dtype=float)
         for i in range(N):
@@ -248,35 +280,37 @@ class Validator:
                                     max_iters=200 if i == 0 else 30)
             Q[i], pe[i], re_[i], its[i] = res.q, res.pos_err_m, res.rot_err_rad, res.iterations
             q = res.q
-        phase_of = s["phase_index"]
-        phases = plan.phases
+        phase_of, phases = s["phase_index"], plan.phases
         for i in np.nonzero((pe > IK_POS_TOL_M) | (re_ > IK_ROT_TOL_RAD))[0][:20]:
             violations.append(Violation(
                 "ik", f"waypoint {i} (phase {phases[phase_of[i]].name!r}) unreachable: tip residual "
                       f"{1e3 * pe[i]:.2f} mm / {math.degrees(re_[i]):.2f} deg (allowed {1e3 * IK_POS_TOL_M:.1f} mm / "
                       f"{math.degrees(IK_ROT_TOL_RAD):.1f} deg)", waypoint=int(i), value=float(pe[i]), limit=IK_POS_TOL_M))
-        timings["ik"] = time.perf_counter() - t0
+        return _PathIK(Q, pe, re_, its)
 
-        # 2. Time parameterization (rest at the end of each phase: stop conditions act there).
-        t1 = time.perf_counter()
+    def _time_parameterize(self, Q: np.ndarray, t_s: np.ndarray, plan: SkillPlan,
+                           violations: list[Violation]) -> JointTrajectory:
+        """The joint path timed within the limits, at rest at the end of each phase (stop
+        conditions act there). A failure is reported, not raised: the first waypoint is held so
+        that the remaining checks still run."""
+        lim = self.robot.limits
         try:
-            traj = parameterize(Q, s["t_s"], lim, phase_ends=np.cumsum([p.n for p in phases]) - 1)
+            return parameterize(Q, t_s, lim, phase_ends=np.cumsum([p.n for p in plan.phases]) - 1)
         except TrajectoryError as e:
-            # Report, do not raise: hold the first waypoint so the rest of the checks still run.
             violations.append(Violation("timing", f"time parameterization failed: {e}"))
-            traj = parameterize(Q[:1].repeat(2, axis=0), np.array([0.0, 1.0]), lim)
-        timings["timing"] = time.perf_counter() - t1
+            return parameterize(Q[:1].repeat(2, axis=0), np.array([0.0, 1.0]), lim)
 
-        # 3. Dense sampling.
-        t2 = time.perf_counter()
-        # Limits on every control sample; geometry every SAMPLE_DT_S.
-        qddd_all = np.abs(np.diff(traj.qdd, axis=0)) / traj.dt_s if len(traj.t) > 1 else np.zeros_like(traj.qdd)
+    def _check_geometry(self, traj: JointTrajectory, plan: SkillPlan, phase_of: np.ndarray, pos_b: np.ndarray,
+                        violations: list[Violation]) -> _Geometry:
+        """Every ``SAMPLE_DT_S``: contacts (collisions and clearances) and the tip's distance from
+        its planned path in contact phases."""
+        r, m, d = self.robot, self.check_model, self.data
+        phases = plan.phases
+        N = len(pos_b)
         stride = max(1, int(round(SAMPLE_DT_S / traj.dt_s)))
         sel_idx = np.unique(np.append(np.arange(0, len(traj.t), stride), len(traj.t) - 1))
         ts = traj.t[sel_idx]
         qs, seg = traj.q[sel_idx], traj.segment_of(ts)
-        q_all, qds, qdds, qddds = traj.q, traj.qd, traj.qdd, qddd_all
-        m, d = self.check_model, self.data
         tips = np.zeros((len(ts), 3))
         clearance = {"table": CLEARANCE_MARGIN_M, "plate": CLEARANCE_MARGIN_M, "self": CLEARANCE_MARGIN_M}
         seg_phase = phase_of[np.minimum(seg + 1, N - 1)]
@@ -307,16 +341,19 @@ class Validator:
             # The path into the phase starts at the previous phase's last waypoint.
             path = pos_b[np.concatenate([[idx[0] - 1], idx])] if idx[0] > 0 else pos_b[idx]
             dev_phase[ph.name] = float(np.max(_dist_to_polyline(tips[sel], path)))
-        tip_dev = max(dev_phase.values(), default=0.0)
         for name, dv in dev_phase.items():
             if dv > TIP_DEVIATION_TOL_M:
                 violations.append(Violation("tip_deviation", f"phase {name!r}: tip leaves its path by "
                                             f"{1e3 * dv:.2f} mm (allowed {1e3 * TIP_DEVIATION_TOL_M:.1f} mm)",
                                             value=dv, limit=TIP_DEVIATION_TOL_M))
+        return _Geometry(clearance, dev_phase)
 
-        # Limits.
+    def _check_limits(self, traj: JointTrajectory, violations: list[Violation]) -> _Limits:
+        """Joint position limits and peak velocity, acceleration and jerk on every control sample."""
+        names, lim = self.robot.joints, self.robot.limits
+        q_all, t_all = traj.q, traj.t
+        qddd = np.abs(np.diff(traj.qdd, axis=0)) / traj.dt_s if len(traj.t) > 1 else np.zeros_like(traj.qdd)
         margin = {}
-        t_all = traj.t
         for j, name in enumerate(names):
             gap = np.minimum(q_all[:, j] - lim.position_min[j], lim.position_max[j] - q_all[:, j])
             mm = float(np.min(gap))
@@ -328,35 +365,53 @@ class Validator:
                                             t_s=float(t_all[k]), joint=name, value=float(q_all[k, j]),
                                             limit=float(lim.position_max[j] if q_all[k, j] > 0 else lim.position_min[j])))
         peaks = {}
-        for key, arr, lims, unit in (("qd", qds, lim.velocity, "rad/s"), ("qdd", qdds, lim.acceleration, "rad/s^2"),
-                                     ("qddd", qddds, lim.jerk, "rad/s^3")):
+        for key, arr, lims, unit in (("qd", traj.qd, lim.velocity, "rad/s"), ("qdd", traj.qdd, lim.acceleration, "rad/s^2"),
+                                     ("qddd", qddd, lim.jerk, "rad/s^3")):
             pk = np.max(np.abs(arr), axis=0) if len(arr) else np.zeros(len(names))
-            peaks[key] = {n_: float(v) for n_, v in zip(names, pk)}
+            peaks[key] = {n_: float(v) for n_, v in zip(names, pk, strict=True)}
             for j, n_ in enumerate(names):
                 if pk[j] > lims[j] * (1 + 1e-6) + 1e-9:
-                    k = int(np.argmax(np.abs(arr[:, j])))
+                    k = min(int(np.argmax(np.abs(arr[:, j]))), len(t_all) - 1)
                     violations.append(Violation(f"{key}_limit", f"joint {n_} {key} {pk[j]:.3f} {unit} exceeds "
-                                                f"{lims[j]:.3f} {unit} by {pk[j] - lims[j]:.3f} at t={t_all[min(k, len(t_all) - 1)]:.2f} s",
-                                                t_s=float(t_all[min(k, len(t_all) - 1)]), joint=n_, value=float(pk[j]),
+                                                f"{lims[j]:.3f} {unit} by {pk[j] - lims[j]:.3f} at t={t_all[k]:.2f} s",
+                                                t_s=float(t_all[k]), joint=n_, value=float(pk[j]),
                                                 limit=float(lims[j])))
-        timings["check"] = time.perf_counter() - t2
-        timings["total"] = time.perf_counter() - t0
+        return _Limits(margin, peaks)
 
-        reasons = []
-        for kind in dict.fromkeys(v.kind for v in violations):
-            vs = [v for v in violations if v.kind == kind]
-            reasons.append(vs[0].message + (f" (+{len(vs) - 1} more {kind} violations)" if len(vs) > 1 else ""))
-        return ValidationReport(
-            robot=r.name, skill=plan.skill, feasible=not violations, reasons=tuple(reasons),
-            violations=tuple(violations), n_waypoints=N, ik_pos_err_m=pe, ik_rot_err_rad=re_, ik_iterations=its,
-            tip_deviation_m=tip_dev, tip_deviation_per_phase_m=dev_phase, min_clearance_m=clearance,
-            clearance_margin_m=min(clearance.values()) - REQUIRED_CLEARANCE_M,
-            joint_limit_margin=margin, peak_qd=peaks["qd"], peak_qdd=peaks["qdd"], peak_qddd=peaks["qddd"],
-            limit_qd=dict(zip(names, map(float, lim.velocity))), limit_qdd=dict(zip(names, map(float, lim.acceleration))),
-            limit_qddd=dict(zip(names, map(float, lim.jerk))), duration_s=traj.duration_s,
-            planned_duration_s=plan.duration_s, stretched_segments=int(np.sum(traj.stretched)), timings_s=timings,
-            trajectory=traj,
-        )
+
+@dataclass(frozen=True)
+class _PathIK:
+    """IK along the path: joints (N, n), residuals (N,) m and rad, QP iterations (N,)."""
+
+    q: np.ndarray
+    pos_err_m: np.ndarray
+    rot_err_rad: np.ndarray
+    iterations: np.ndarray
+
+
+@dataclass(frozen=True)
+class _Geometry:
+    """Smallest clearance per category, m, and worst tip deviation per contact phase, m."""
+
+    clearance_m: dict[str, float]
+    deviation_per_phase_m: dict[str, float]
+
+
+@dataclass(frozen=True)
+class _Limits:
+    """Distance to the position limits per joint, rad, and peak |qd|, |qdd|, |qddd| per joint."""
+
+    position_margin: dict[str, float]
+    peaks: dict[str, dict[str, float]]
+
+
+def _reasons(violations: list[Violation]) -> tuple[str, ...]:
+    """One sentence per violation kind: its first occurrence, with how many more there are."""
+    out = []
+    for kind in dict.fromkeys(v.kind for v in violations):
+        vs = [v for v in violations if v.kind == kind]
+        out.append(vs[0].message + (f" (+{len(vs) - 1} more {kind} violations)" if len(vs) > 1 else ""))
+    return tuple(out)
 
 
 def _dist_to_polyline(pts: np.ndarray, path: np.ndarray) -> np.ndarray:

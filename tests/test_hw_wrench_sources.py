@@ -117,7 +117,7 @@ def test_series_from_an_mpm_wrench():
 
 
 def test_push_direction_of_each_push(panda):
-    from robots.matrix import food_at, plan_skill
+    from robots.validation_cases import food_at, plan_skill
 
     for skill, want in (("push_pos_x", (1, 0)), ("push_neg_x", (-1, 0)), ("push_pos_y", (0, 1)), ("push_neg_y", (0, -1))):
         d = push_direction(plan_skill(skill, food_at(skill, 0, 0, 0), panda.plate))

@@ -8,7 +8,7 @@ import pytest
 
 import robots
 import skills
-from robots.matrix import PLACEMENTS, food_at
+from robots.validation_cases import PLACEMENTS, food_at
 
 #: No feasible case may sit this close to the validator's clearance limit: a MuJoCo or NumPy
 #: patch release that moves contact distances by a fraction of a millimetre must not flip it.

@@ -56,7 +56,7 @@ def _parse_food(text: str | None) -> tuple[float, float, float]:
 def run(args: argparse.Namespace) -> int:
     import robots
     import skills
-    from robots.matrix import food_at, plan_skill, run_matrix
+    from robots.validation_cases import food_at, plan_skill, run_matrix
 
     if args.all:
         bots = [robots.load(args.robot)] if args.robot else [robots.load(n) for n in robots.available()]
