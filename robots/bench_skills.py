@@ -1,6 +1,8 @@
 """Benchmark: plan + validate all 9 skills on the 3 paper robots.
 
-    python -m skills.bench [--json]
+    python -m robots.bench_skills [--json]
+
+It lives in robots, not skills: skills imports nothing of ours, and validating needs a robot.
 
 Target (issue 3): <= 10 s in total after warm-up on a 2-core CPU.
 """
@@ -16,11 +18,10 @@ PAPER_ROBOTS = ("franka_panda", "kinova_gen3_7dof", "kinova_gen3_6dof")
 
 
 def run() -> dict:
-    # Imported here: skills itself never imports robots; only this benchmark script does.
-    import robots
-    from robots.matrix import food_at, plan_skill
-
     import skills
+
+    import robots
+    from robots.validation_cases import food_at, plan_skill
 
     bots = [robots.load(n) for n in PAPER_ROBOTS]
     food = {s: food_at(s, 0.02, -0.01, 30.0) for s in skills.available()}
@@ -43,7 +44,7 @@ def run() -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m skills.bench", description=__doc__,
+    ap = argparse.ArgumentParser(prog="python -m robots.bench_skills", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
@@ -53,7 +54,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     import skills
 
-    print(f"skills.bench on {res['machine']}: plan + validate, 9 skills x 3 robots (target <= 10 s)")
+    print(f"robots.bench_skills on {res['machine']}: plan + validate, 9 skills x 3 robots (target <= 10 s)")
     print(f"{'skill':12s}" + "".join(f"{r:>18s}" for r in PAPER_ROBOTS))
     for s in skills.available():
         print(f"{s:12s}" + "".join(f"{res['cases'][f'{r}/{s}']['plan_s'] + res['cases'][f'{r}/{s}']['validate_s']:17.3f}s"

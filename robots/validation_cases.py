@@ -1,4 +1,4 @@
-"""The skill x robot x food-placement validation matrix (CLI ``validate --all``, benchmarks, tests)."""
+"""The validation cases: every skill x robot x food placement (CLI ``validate --all``, benchmarks, tests)."""
 from __future__ import annotations
 
 import math
