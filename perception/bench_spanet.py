@@ -8,10 +8,9 @@ is the figure (the machine is shared; the median resists other processes' bursts
 reported too. Exit code 0 within budget, 1 over it. Random weights: the forward cost does
 not depend on the values.
 
-One torch thread by default: on this 2-core machine, shared with other jobs, two intra-op
-threads ran up to 8x slower whenever another process held a core (measured: 208 ms median vs
-26 ms with one thread, same minute), while with both cores free two threads gave 15 ms
-against one thread's 23-26 ms.
+One torch thread by default: on a 2-core machine shared with other jobs, two intra-op threads
+stall whenever another process holds a core, while one thread does not (figures in the
+README); with both cores free two threads are faster.
 ``--threads 2`` (or 0 for torch's default) measures the other setting.
 """
 from __future__ import annotations

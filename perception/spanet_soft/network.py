@@ -5,18 +5,17 @@ Base network: SPANet's trunk *geometry*, made small enough for a CPU.
 SPANet (Feng et al. 2019; ``../shared/reference/spanet.md``) runs a Conv7 and a Conv3 at full
 resolution, then conv + max-pool stages (channels 16 -> 32 -> 64 -> 128 -> 256) and three
 passes of one shared 256-channel residual block, then a flatten -> 2048 -> 2048 head. It was
-built for 144 x 144 crops. At SPANet-soft's 288 x 288 the same layers cost ~2.3 GMAC per crop:
-measured here, its trunk alone takes ~1,180 ms for 5 crops on this 2-core CPU (budget 50 ms),
-and the flatten (18 x 18 x 256 = 82,944 values) would feed a 170 M-parameter Linear.
+built for 144 x 144 crops. At SPANet-soft's 288 x 288 the same layers cost ~2.3 GMAC per crop,
+far over the CPU budget (README, "SPANet-soft"), and the flatten (18 x 18 x 256 = 82,944
+values) would feed a 170 M-parameter Linear.
 
 This network keeps SPANet's channel progression and its 9 x 9 x 256 final map, and spends
 its compute where it pays on a CPU. The stem is a 4x4 stride-4 Conv-BN-ReLU (3 -> 32 channels,
 a "patchify" stem as in ConvNeXt): full-resolution convolutions on 3 input channels use a
-CPU poorly: the first version of this network, five stride-2 3x3 stages from a 3 -> 16 stem,
-took 38 ms for 5 crops on one core, against 22 ms with this stem (same minute, same core). Three stride-2 3x3 Conv-BN-ReLU
+CPU poorly (the comparison with a stride-2 stem is in the CHANGELOG). Three stride-2 3x3 Conv-BN-ReLU
 stages follow (64, 128, 256 channels: 72 -> 36 -> 18 -> 9 px): ~80 MMAC per crop, 0.41 M
-parameters. The shared residual block is left out (at 9 x 9 x 256 it added ~50 % to the forward
-time) and the flatten head is replaced by global average pooling, which makes the feature
+parameters. The shared residual block is left out (at 9 x 9 x 256 it costs as much as half the
+rest of the forward pass) and the flatten head is replaced by global average pooling, which makes the feature
 translation-invariant (an item's success does not depend on where in its box the food sits)
 and keeps the parameter count fit for user-sized datasets (hundreds of trials, not
 thousands). No pretrained weights: none may be downloaded, and the training data (crops of
@@ -32,10 +31,8 @@ decisions turn on: wall vs isolated, bite-sized or not): the one-hots enter cent
 pass through their own 4 -> 64 linear embedding added to the hidden layer. That embedding
 adds nothing to what the network can represent (a Linear on the concatenation already
 could); it gives the four side inputs a second parameter path, so each optimizer step
-moves their effect further. On the planted-rule check of the tests (wall -> scoop 0.85,
-isolated -> 0.2) the scoop rate's validation error fell below 0.05 in ~8 epochs with both
-changes, and was still above 0.2 after 12 without them (same data, seed and optimizer;
-measured on the first trunk, and the current one reaches < 0.03 by epoch 8).
+moves their effect further; the planted-rule test (wall -> scoop 0.85, isolated -> 0.2)
+learns in a few epochs with both changes and not without them (figures in the CHANGELOG).
 
 Forward time: ``python -m perception.bench_spanet`` (figure in the module README).
 """
