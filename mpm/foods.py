@@ -7,16 +7,11 @@ particle sampling) and a display colour.
 from __future__ import annotations
 
 import math
+import tomllib
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 from importlib import resources
-from typing import Mapping, Sequence
-
-try:
-    import tomllib
-except ModuleNotFoundError:  # pragma: no cover - Python 3.10
-    import tomli as tomllib  # type: ignore[no-redef]
-
 
 from . import materials as M
 from .errors import MaterialError, UnknownFoodError

@@ -10,17 +10,11 @@ values (joint position/velocity/acceleration/jerk limits) have no defaults.
 from __future__ import annotations
 
 import math
-import sys
+import tomllib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 from skills import Plate
 
@@ -126,7 +120,7 @@ class _Reader:
     def has(self, k: str) -> bool:
         return k in self.data
 
-    def table(self, k: str, required: bool = True) -> "_Reader":
+    def table(self, k: str, required: bool = True) -> _Reader:
         v = self.data.get(k)
         if v is None:
             if required:

@@ -8,7 +8,7 @@ before anything uses it. The numbers, their sources and the reasoning are in the
 """
 from __future__ import annotations
 
-import sys
+import tomllib
 from collections.abc import Sequence
 from dataclasses import dataclass
 from importlib import resources
@@ -22,11 +22,6 @@ from skills.food import RESTING
 from .crop import validate_crops
 from .encoding import ACTIONS, BITE_SIZE_ORDER, ENVIRONMENT_ORDER
 from .errors import PriorTableError, SpanetInputError
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 __all__ = ["DEFAULT_TABLE", "FeaturePrior", "PriorTable", "load_prior_table"]
 
