@@ -11,9 +11,9 @@ See README.md in this folder.
 """
 from .errors import BackendUnavailable, ConfigError, FaultActive, FrameError, HwBridgeError, LogFormatError, ReplyTimeout
 from .protocol import StopCause
-from .stop_logic import CycleInputs, Decision, MonitorConfig, StopMonitor
+from .stop_logic import CycleInputs, Decision, MonitorConfig, StopKind, StopMonitor
 from .streamer import StreamConfig, Streamer, StreamResult
 
 __all__ = ["BackendUnavailable", "ConfigError", "CycleInputs", "Decision", "FaultActive", "FrameError", "HwBridgeError",
-           "LogFormatError", "MonitorConfig", "ReplyTimeout", "StopCause", "StopMonitor", "StreamConfig",
+           "LogFormatError", "MonitorConfig", "ReplyTimeout", "StopCause", "StopKind", "StopMonitor", "StreamConfig",
            "StreamResult", "Streamer"]

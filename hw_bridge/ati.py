@@ -21,6 +21,7 @@ import can
 import numpy as np
 
 from .errors import ConfigError, FrameError
+from .frames import check_frame
 
 OP_READ_SG = 0x0
 OP_READ_SG_2 = 0x1
@@ -88,23 +89,13 @@ def encode_gauge_replies(ids: AtiIds, status: int, sg: np.ndarray) -> tuple[can.
     return m1, m2
 
 
-def _strict(msg: can.Message, can_id: int, dlc: int, what: str) -> bytes:
-    if msg.is_extended_id or msg.is_remote_frame or msg.is_error_frame:
-        raise FrameError(f"ATI {what}: expected a standard data frame")
-    if msg.arbitration_id != can_id:
-        raise FrameError(f"ATI {what}: id 0x{msg.arbitration_id:03X}, expected 0x{can_id:03X}")
-    if len(msg.data) != dlc:
-        raise FrameError(f"ATI {what} (0x{can_id:03X}): {len(msg.data)} data bytes, expected {dlc}")
-    return bytes(msg.data)
-
-
 def decode_reply1(ids: AtiIds, msg: can.Message) -> GaugeReply1:
-    status, a, b, c = struct.unpack(">Hhhh", _strict(msg, ids.id(OP_READ_SG), 8, "gauge reply 1"))
+    status, a, b, c = struct.unpack(">Hhhh", check_frame(msg, ids.id(OP_READ_SG), 8, "ATI", "gauge reply 1"))
     return GaugeReply1(status, (a, b, c))
 
 
 def decode_reply2(ids: AtiIds, msg: can.Message) -> GaugeReply2:
-    a, b, c = struct.unpack(">hhh", _strict(msg, ids.id(OP_READ_SG_2), 6, "gauge reply 2"))
+    a, b, c = struct.unpack(">hhh", check_frame(msg, ids.id(OP_READ_SG_2), 6, "ATI", "gauge reply 2"))
     return GaugeReply2((a, b, c))
 
 
@@ -121,7 +112,7 @@ def encode_counts_reply(ids: AtiIds, counts_force: int, counts_torque: int) -> c
 
 
 def decode_counts_reply(ids: AtiIds, msg: can.Message) -> tuple[int, int]:
-    cf, ct = struct.unpack(">II", _strict(msg, ids.id(OP_COUNTS_PER_UNIT), 8, "counts-per-unit reply"))
+    cf, ct = struct.unpack(">II", check_frame(msg, ids.id(OP_COUNTS_PER_UNIT), 8, "ATI", "counts-per-unit reply"))
     if cf == 0 or ct == 0:
         raise FrameError(f"ATI counts-per-unit reply has a zero count (force {cf}, torque {ct})")
     return cf, ct

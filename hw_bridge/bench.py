@@ -30,7 +30,7 @@ def _stream(robot, plan, traj, rate_hz: float, seconds: float) -> dict:
     return {"rate_hz": rate_hz, "seconds": seconds, "cycles": r.cycles, "jitter_p50_us": r.jitter_us(50),
             "jitter_p99_us": r.jitter_us(99), "jitter_max_us": float(r.lateness_us.max()),
             "busy_p50_us": float(np.percentile(r.busy_us, 50)), "busy_p99_us": float(np.percentile(r.busy_us, 99)),
-            "deadline_misses": r.deadline_misses, "safety_stops": r.safety_stops}
+            "deadline_misses": r.deadline_misses, "safety_stops": r.safety_stop_records()}
 
 
 def _latency(robot, plan, traj, trials: int, seed: int) -> dict:

@@ -8,12 +8,23 @@ done) and ``done``.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import StrEnum
 
 import numpy as np
 
 from .motion import Brake, JointSetpoint
 
-STREAM, PHASE_BRAKE, SAFETY_BRAKE, DONE = "stream", "phase_brake", "safety_brake", "done"
+
+class Mode(StrEnum):
+    """What the executor sends this cycle. Its value is what the cycle log writes ("safety_brake")."""
+
+    STREAM = "stream"
+    PHASE_BRAKE = "phase_brake"
+    SAFETY_BRAKE = "safety_brake"
+    DONE = "done"
+
+
+STREAM, PHASE_BRAKE, SAFETY_BRAKE, DONE = Mode.STREAM, Mode.PHASE_BRAKE, Mode.SAFETY_BRAKE, Mode.DONE
 
 
 @dataclass(frozen=True)
@@ -45,7 +56,7 @@ class Step:
     setpoint: JointSetpoint
     phase: int
     tau_s: float
-    mode: str
+    mode: Mode
 
 
 class PlanExecutor:

@@ -31,15 +31,17 @@ import numpy as np
 from .ati import OP_READ_SG, OP_READ_SG_2, AtiIds
 from .clock import Clock
 from .errors import ConfigError
+from .protocol import StopCause
 
 FAULTS = ("drop", "delay", "duplicate", "corrupt", "reorder", "ft_stuck", "ft_silence",
           "utensil_heartbeat_loss", "notifier_death", "force_spike")
 
 #: Stop cause each fault must end in.
-EXPECTED_CAUSE = {"drop": "ft_stale", "delay": "ft_stale", "duplicate": "protocol", "corrupt": "protocol",
-                  "reorder": "protocol", "ft_stuck": "ft_stuck", "ft_silence": "ft_stale",
-                  "utensil_heartbeat_loss": "utensil_heartbeat", "notifier_death": "bus_fault",
-                  "force_spike": "force_limit"}
+EXPECTED_CAUSE: dict[str, StopCause] = {
+    "drop": StopCause.FT_STALE, "delay": StopCause.FT_STALE, "duplicate": StopCause.PROTOCOL,
+    "corrupt": StopCause.PROTOCOL, "reorder": StopCause.PROTOCOL, "ft_stuck": StopCause.FT_STUCK,
+    "ft_silence": StopCause.FT_STALE, "utensil_heartbeat_loss": StopCause.UTENSIL_HEARTBEAT,
+    "notifier_death": StopCause.BUS_FAULT, "force_spike": StopCause.FORCE_LIMIT}
 
 
 def parse_faults(text: str | None) -> tuple[str, ...]:

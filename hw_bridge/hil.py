@@ -172,7 +172,8 @@ class HilRun:
         return {"fault": self.fault, "cycles": r.cycles, "rate_hz": r.rate_hz,
                 "jitter_p50_us": r.jitter_us(50), "jitter_p99_us": r.jitter_us(99),
                 "jitter_max_us": float(r.lateness_us.max()) if r.cycles else 0.0,
-                "deadline_misses": r.deadline_misses, "phase_stops": r.phase_stops, "safety_stops": r.safety_stops,
+                "deadline_misses": r.deadline_misses, "phase_stops": r.phase_stops,
+                "safety_stops": r.safety_stop_records(),
                 "stop_latency_ms": self.stop_latency_ms, "fault_cycle": self.fault_cycle,
                 "flight_records": r.flight_records, "completed": r.completed, "checks": self.checks,
                 "tip_at_phase_stop_m": self.tip_at_phase_stop_m, "log_dir": self.log_dir}
@@ -257,7 +258,7 @@ def _checks(run: HilRun, world: HilWorld, mc: MonitorConfig, cfg: StreamConfig) 
     want = EXPECTED_CAUSE[run.fault]
     got = r.safety_stops[0] if r.safety_stops else None
     out["safety_stop"] = got is not None
-    out["cause"] = got is not None and got["cause"] == want
+    out["cause"] = got is not None and got["cause"] is want
     if got is not None and run.fault_cycle is not None:
         window = detection_window_s(run.fault, mc, cfg.period_s)
         allowed = math.ceil(window / cfg.period_s - 1e-9) + 1

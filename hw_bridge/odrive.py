@@ -13,6 +13,7 @@ from enum import IntEnum
 import can
 
 from .errors import ConfigError, FrameError
+from .frames import check_frame
 
 CMD_HEARTBEAT = 0x01
 CMD_ESTOP = 0x02
@@ -72,25 +73,13 @@ def _msg(can_id: int, data: bytes) -> can.Message:
     return can.Message(arbitration_id=can_id, is_extended_id=False, data=data)
 
 
-def _strict(msg: can.Message, can_id: int, dlc: int, what: str) -> bytes:
-    if msg.is_extended_id or msg.is_error_frame:
-        raise FrameError(f"ODrive {what}: expected a standard frame")
-    if msg.arbitration_id != can_id:
-        raise FrameError(f"ODrive {what}: id 0x{msg.arbitration_id:03X}, expected 0x{can_id:03X}")
-    if msg.is_remote_frame:
-        raise FrameError(f"ODrive {what} (0x{can_id:03X}): remote frame where data was expected")
-    if len(msg.data) != dlc:
-        raise FrameError(f"ODrive {what} (0x{can_id:03X}): {len(msg.data)} data bytes, expected {dlc}")
-    return bytes(msg.data)
-
-
 def encode_heartbeat(n: NodeIds, hb: Heartbeat) -> can.Message:
     return _msg(n.id(CMD_HEARTBEAT), struct.pack("<IBBBx", hb.axis_error, int(hb.axis_state),
                                                  hb.procedure_result, int(hb.trajectory_done)))
 
 
 def decode_heartbeat(n: NodeIds, msg: can.Message) -> Heartbeat:
-    err, state, proc, done = struct.unpack("<IBBBx", _strict(msg, n.id(CMD_HEARTBEAT), 8, "heartbeat"))
+    err, state, proc, done = struct.unpack("<IBBBx", check_frame(msg, n.id(CMD_HEARTBEAT), 8, "ODrive", "heartbeat"))
     try:
         st = AxisState(state)
     except ValueError:
@@ -103,7 +92,7 @@ def encode_estop(n: NodeIds) -> can.Message:
 
 
 def decode_estop(n: NodeIds, msg: can.Message) -> None:
-    _strict(msg, n.id(CMD_ESTOP), 0, "Estop")
+    check_frame(msg, n.id(CMD_ESTOP), 0, "ODrive", "Estop")
 
 
 def encode_set_axis_state(n: NodeIds, state: AxisState) -> can.Message:
@@ -111,7 +100,7 @@ def encode_set_axis_state(n: NodeIds, state: AxisState) -> can.Message:
 
 
 def decode_set_axis_state(n: NodeIds, msg: can.Message) -> AxisState:
-    (s,) = struct.unpack("<I", _strict(msg, n.id(CMD_SET_AXIS_STATE), 4, "Set_Axis_State"))
+    (s,) = struct.unpack("<I", check_frame(msg, n.id(CMD_SET_AXIS_STATE), 4, "ODrive", "Set_Axis_State"))
     try:
         return AxisState(s)
     except ValueError:
@@ -123,7 +112,7 @@ def encode_encoder_estimates(n: NodeIds, e: EncoderEstimates) -> can.Message:
 
 
 def decode_encoder_estimates(n: NodeIds, msg: can.Message) -> EncoderEstimates:
-    p, v = struct.unpack("<ff", _strict(msg, n.id(CMD_ENCODER_ESTIMATES), 8, "Get_Encoder_Estimates"))
+    p, v = struct.unpack("<ff", check_frame(msg, n.id(CMD_ENCODER_ESTIMATES), 8, "ODrive", "Get_Encoder_Estimates"))
     return EncoderEstimates(p, v)
 
 
@@ -140,7 +129,7 @@ def encode_input_pos(n: NodeIds, cmd: InputPos) -> can.Message:
 
 
 def decode_input_pos(n: NodeIds, msg: can.Message) -> InputPos:
-    p, v, t = struct.unpack("<fhh", _strict(msg, n.id(CMD_SET_INPUT_POS), 8, "Set_Input_Pos"))
+    p, v, t = struct.unpack("<fhh", check_frame(msg, n.id(CMD_SET_INPUT_POS), 8, "ODrive", "Set_Input_Pos"))
     return InputPos(p, v * 0.001, t * 0.001)
 
 

@@ -20,6 +20,7 @@ from enum import IntEnum
 import can
 
 from .errors import FrameError
+from .frames import check_frame
 
 STOP_ID = 0x000
 BRIDGE_HEARTBEAT_ID = 0x001
@@ -46,7 +47,20 @@ class StopCause(IntEnum):
 
     @property
     def label(self) -> str:
+        """The cause's name in logs, reports and flight-record file names ("force_limit")."""
         return self.name.lower()
+
+    @classmethod
+    def from_label(cls, label: str) -> StopCause:
+        """The cause whose :attr:`label` is ``label`` (the inverse, for reading logs back).
+
+        Raises:
+            ValueError: no cause has that label (the message lists the known ones).
+        """
+        for c in cls:
+            if c.label == label:
+                return c
+        raise ValueError(f"unknown stop cause {label!r}; known: {', '.join(c.label for c in cls)}")
 
 
 class BridgeState(IntEnum):
@@ -70,8 +84,7 @@ class StopFrame:
 
     @classmethod
     def decode(cls, msg: can.Message) -> "StopFrame":
-        _check(msg, STOP_ID, 2, "STOP")
-        cause, sender = struct.unpack("<BB", bytes(msg.data))
+        cause, sender = struct.unpack("<BB", check_frame(msg, STOP_ID, 2, "bridge", "STOP"))
         try:
             return cls(StopCause(cause), sender)
         except ValueError:
@@ -92,20 +105,9 @@ class BridgeHeartbeat:
 
     @classmethod
     def decode(cls, msg: can.Message) -> "BridgeHeartbeat":
-        _check(msg, BRIDGE_HEARTBEAT_ID, 4, "bridge heartbeat")
-        c, s, k = struct.unpack("<HBB", bytes(msg.data))
+        c, s, k = struct.unpack("<HBB", check_frame(msg, BRIDGE_HEARTBEAT_ID, 4, "bridge", "heartbeat"))
         try:
             return cls(c, BridgeState(s), StopCause(k))
         except ValueError:
             raise FrameError(f"bridge heartbeat has an unknown state {s} or cause {k}") from None
 
-
-def _check(msg: can.Message, can_id: int, dlc: int, what: str) -> None:
-    """Strict id/length/type check shared by every decoder."""
-    if msg.is_extended_id or msg.is_remote_frame or msg.is_error_frame:
-        raise FrameError(f"{what}: expected a standard data frame, got extended={msg.is_extended_id} "
-                         f"remote={msg.is_remote_frame} error={msg.is_error_frame}")
-    if msg.arbitration_id != can_id:
-        raise FrameError(f"{what}: id 0x{msg.arbitration_id:03X}, expected 0x{can_id:03X}")
-    if len(msg.data) != dlc:
-        raise FrameError(f"{what} (0x{can_id:03X}): {len(msg.data)} data bytes, expected {dlc}")

@@ -16,6 +16,8 @@ from pathlib import Path
 
 import can
 
+from .protocol import StopCause
+
 CYCLES_FILE = "cycles.jsonl"
 CAN_FILE = "can.asc"
 HEADER_FILE = "session.json"
@@ -37,11 +39,11 @@ class FlightRecorder:
     def add(self, record: dict) -> None:
         self.buffer.append(record)
 
-    def dump(self, directory: Path, cycle: int, cause: str) -> Path:
-        """Write the buffer as ``flight-<cycle>-<cause>.json`` (atomically); returns the path."""
+    def dump(self, directory: Path, cycle: int, cause: StopCause) -> Path:
+        """Write the buffer as ``flight-<cycle>-<cause label>.json`` (atomically); returns the path."""
         directory.mkdir(parents=True, exist_ok=True)
-        path = directory / f"flight-{cycle:07d}-{cause}.json"
-        write_atomic(path, json.dumps({"schema_version": SCHEMA_VERSION, "cycle": cycle, "cause": cause,
+        path = directory / f"flight-{cycle:07d}-{cause.label}.json"
+        write_atomic(path, json.dumps({"schema_version": SCHEMA_VERSION, "cycle": cycle, "cause": cause.label,
                                        "cycles": list(self.buffer)}))
         self.dumps.append(path)
         return path

@@ -13,22 +13,23 @@ import can
 import numpy as np
 
 from . import ati
-from .ati import AtiIds
+from .ati import AtiIds, Calibration
 from .errors import LogFormatError
-from .ati import Calibration
 from .ft_client import FtClient
+from .protocol import StopCause
 from .records import CAN_FILE, CYCLES_FILE, HEADER_FILE, SCHEMA_VERSION, TARE_FILE
-from .stop_logic import CycleInputs, MonitorConfig, StopMonitor
+from .stop_logic import CycleInputs, Decision, MonitorConfig, StopKind, StopMonitor
 
 
 @dataclass
 class ReplayReport:
-    """cycles: replayed cycles; decisions: (cycle, kind, cause) of every non-"none" decision as
-    replayed; mismatches: cycles where the replay differs from the record; can_frames: frames in
-    the CAN log; ft_readings_in_can: complete gauge readings found in it."""
+    """cycles: replayed cycles; stops: (cycle, StopKind, StopCause) of every new non-none
+    decision as replayed (:attr:`decisions`: the same as labels); mismatches: cycles where the
+    replay differs from the record; can_frames: frames in the CAN log; ft_readings_in_can:
+    complete gauge readings found in it."""
 
     cycles: int = 0
-    decisions: list = field(default_factory=list)
+    stops: list[tuple[int, StopKind, StopCause]] = field(default_factory=list)
     mismatches: list = field(default_factory=list)
     can_frames: int = 0
     ft_readings_in_can: int = 0
@@ -36,6 +37,12 @@ class ReplayReport:
     ft_mismatches: list = field(default_factory=list)
     ft_error_from_can: str | None = None
     crashed: bool = False
+
+    @property
+    def decisions(self) -> list[tuple[int, str, str]]:
+        """:attr:`stops` as (cycle, kind, cause) labels, the strings the session log writes
+        ("safety_stop", "force_limit"): the form of the JSON report and the replay command."""
+        return [(k, kind.value, cause.label) for k, kind, cause in self.stops]
 
     @property
     def same(self) -> bool:
@@ -141,9 +148,11 @@ def replay(directory: str | Path, config: MonitorConfig | None = None) -> Replay
         try:
             rec = json.loads(line)
             x = CycleInputs.from_dict(rec["inputs"])
-            want = rec["decision"]
+            want = Decision.from_dict(rec["decision"])
         except (json.JSONDecodeError, KeyError, TypeError) as e:
             raise LogFormatError(f"{path}:{i}: not a cycle record ({e})") from None
+        except LogFormatError as e:
+            raise LogFormatError(f"{path}:{i}: {e}") from None
         got = monitor.evaluate(x)
         rep.cycles += 1
         rep.ft_seq_max = max(rep.ft_seq_max, x.ft_seq)
@@ -151,11 +160,11 @@ def replay(directory: str | Path, config: MonitorConfig | None = None) -> Replay
             recorded_force[x.ft_seq] = x.force_n
         if first_ft_error is None and x.ft_error is not None:
             first_ft_error = x.ft_error
-        if got.kind != "none":
-            if got.new:
-                rep.decisions.append((x.k, got.kind, got.cause))
-        if (got.kind, got.cause, got.new) != (want["kind"], want["cause"], want["new"]):
-            rep.mismatches.append({"cycle": x.k, "recorded": want, "replayed": got.to_dict()})
+        if got.kind is not StopKind.NONE and got.new:
+            rep.stops.append((x.k, got.kind, got.cause))
+        # The detail is not compared: it is text for people.
+        if (got.kind, got.cause, got.new) != (want.kind, want.cause, want.new):
+            rep.mismatches.append({"cycle": x.k, "recorded": rec["decision"], "replayed": got.to_dict()})
     cpath, _ = _find(d, CAN_FILE)
     recon = _reconstruct_ft(cpath, header, d / TARE_FILE, rep)
     if recon is not None:

@@ -9,11 +9,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from enum import StrEnum
 
 import numpy as np
 
 from .ati import STATUS_FAULT_MASK, describe_status
-from .errors import ConfigError
+from .errors import ConfigError, LogFormatError
 from .odrive import AxisState
 from .protocol import StopCause
 
@@ -62,7 +63,7 @@ class CycleInputs:
         ft_error: sticky F/T protocol/frame error text or None.
         hb_age_s, axis_error, axis_state: utensil supervision (2,) each; utensil_error: frame error.
         q_next, qd_next: the setpoint about to be sent (n,) rad, rad/s.
-        stop_frame: cause code of a STOP frame from another node, or None.
+        stop_frame: cause of a STOP frame from another node (its code in the record), or None.
         bus_error: receive-thread error text or None; arm_fault: arm fault text or None.
     """
 
@@ -85,12 +86,19 @@ class CycleInputs:
     utensil_error: str | None
     q_next: tuple
     qd_next: tuple
-    stop_frame: int | None
+    stop_frame: StopCause | None
     bus_error: str | None
     arm_fault: str | None
 
+    def __post_init__(self) -> None:
+        # The monitor formats the cause's label: a bare code here would crash the control loop
+        # in the cycle a STOP frame arrives.
+        if self.stop_frame is not None and not isinstance(self.stop_frame, StopCause):
+            raise TypeError(f"CycleInputs.stop_frame must be a StopCause or None, got {self.stop_frame!r}")
+
     def to_dict(self) -> dict:
         d = {k: getattr(self, k) for k in self.__dataclass_fields__}  # asdict's deep copy is slow per cycle
+        d["stop_frame"] = None if self.stop_frame is None else int(self.stop_frame)  # the frame's code
         # JSON has no inf: an axis never heard from is written as null.
         d["hb_age_s"] = [None if math.isinf(a) else a for a in self.hb_age_s]
         d["ft_age_s"] = None if math.isinf(self.ft_age_s) else self.ft_age_s
@@ -98,29 +106,87 @@ class CycleInputs:
 
     @classmethod
     def from_dict(cls, d: dict) -> "CycleInputs":
+        """The inputs of a :meth:`to_dict` record.
+
+        Raises:
+            LogFormatError: a STOP frame cause code that is no StopCause.
+        """
         d = dict(d)
         d["hb_age_s"] = tuple(math.inf if a is None else a for a in d["hb_age_s"])
         d["ft_age_s"] = math.inf if d["ft_age_s"] is None else d["ft_age_s"]
         for k in ("ft_raw", "axis_error", "axis_state", "q_next", "qd_next"):
             d[k] = tuple(d[k])
+        if d["stop_frame"] is not None:
+            try:
+                d["stop_frame"] = StopCause(d["stop_frame"])
+            except ValueError:
+                raise LogFormatError(f"cycle inputs: STOP frame cause code {d['stop_frame']!r} is not a StopCause "
+                                     f"(0..{max(StopCause)})") from None
         return cls(**{k: d[k] for k in cls.__dataclass_fields__})
+
+
+class StopKind(StrEnum):
+    """What a cycle's decision does. Its value is what the session log writes ("safety_stop")."""
+
+    NONE = "none"
+    PHASE_STOP = "phase_stop"
+    SAFETY_STOP = "safety_stop"
 
 
 @dataclass(frozen=True)
 class Decision:
-    """kind: "none", "phase_stop" or "safety_stop"; cause: the StopCause label ("none" for
-    none/phase); new: True in the cycle the stop was decided (False while a sticky fault holds)."""
+    """One cycle's decision.
 
-    kind: str
-    cause: str = "none"
+    Attributes:
+        kind: nothing, end the phase, or stop everything.
+        cause: why, for a safety stop; ``StopCause.NONE`` for the other kinds.
+        detail: the reason in words (measured value and limit).
+        new: True in the cycle the stop was decided (False while a sticky fault holds).
+    """
+
+    kind: StopKind
+    cause: StopCause = StopCause.NONE
     detail: str = ""
     new: bool = False
 
+    def __post_init__(self) -> None:
+        # A plain string would still compare equal to a StopKind (StrEnum) and slip through
+        # every check that uses ``is``: refuse it here.
+        if not isinstance(self.kind, StopKind) or not isinstance(self.cause, StopCause):
+            raise TypeError(f"Decision needs a StopKind and a StopCause, got {self.kind!r} and {self.cause!r}")
+        if (self.kind is StopKind.SAFETY_STOP) != (self.cause is not StopCause.NONE):
+            raise ValueError(f"a {self.kind.value} decision with cause {self.cause.label}: only a safety stop has "
+                             "a cause, and it always has one")
+
     def to_dict(self) -> dict:
-        return {"kind": self.kind, "cause": self.cause, "detail": self.detail, "new": self.new}
+        """The session log's form: kind and cause as their labels ("safety_stop", "force_limit")."""
+        return {"kind": self.kind.value, "cause": self.cause.label, "detail": self.detail, "new": self.new}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> Decision:
+        """The decision of a :meth:`to_dict` record.
+
+        Raises:
+            LogFormatError: a missing key, an unknown kind or cause label, or a cause that does
+                not go with the kind.
+        """
+        try:
+            kind, cause, new = d["kind"], d["cause"], d["new"]
+        except KeyError as e:
+            raise LogFormatError(f"decision record without {e}") from None
+        try:
+            kind = StopKind(kind)
+        except ValueError:
+            raise LogFormatError(f"decision: unknown kind {kind!r}; known: {', '.join(k.value for k in StopKind)}") from None
+        if not isinstance(new, bool):
+            raise LogFormatError(f"decision: 'new' is {new!r}, expected true or false")
+        try:
+            return cls(kind, StopCause.from_label(cause), d.get("detail", ""), new)
+        except ValueError as e:
+            raise LogFormatError(f"decision: {e}") from None
 
 
-NONE = Decision("none")
+NONE = Decision(StopKind.NONE)
 
 
 class StopMonitor:
@@ -147,7 +213,8 @@ class StopMonitor:
     def _safety(self, x: CycleInputs) -> tuple[StopCause, str] | None:
         c = self.config
         if x.stop_frame is not None:
-            return StopCause.STOP_FRAME, f"STOP frame from another node (cause code {x.stop_frame})"
+            return StopCause.STOP_FRAME, (f"STOP frame from another node (cause {x.stop_frame.label}, "
+                                          f"code {int(x.stop_frame)})")
         if x.bus_error is not None:
             return StopCause.BUS_FAULT, x.bus_error
         if x.lateness_s > c.max_lateness_s:
@@ -193,12 +260,12 @@ class StopMonitor:
             self._same = self._same + 1 if raw == self._last_raw else 0
             self._last_raw, self._last_seq = raw, x.ft_seq
         if self.fault is not None:
-            return Decision("safety_stop", self.fault.cause, self.fault.detail, new=False)
+            return Decision(StopKind.SAFETY_STOP, self.fault.cause, self.fault.detail, new=False)
         s = self._safety(x)
         if s is not None:
-            self.fault = Decision("safety_stop", s[0].label, s[1], new=True)
+            self.fault = Decision(StopKind.SAFETY_STOP, s[0], s[1], new=True)
             return self.fault
         if x.phase_conditions and x.end_force_n is not None and x.force_n >= x.end_force_n:
-            return Decision("phase_stop", "none", f"|F| = {x.force_n:.2f} N reached the phase's end force "
-                                                  f"{x.end_force_n:.2f} N", new=True)
+            return Decision(StopKind.PHASE_STOP, StopCause.NONE, f"|F| = {x.force_n:.2f} N reached the phase's end "
+                                                                f"force {x.end_force_n:.2f} N", new=True)
         return NONE

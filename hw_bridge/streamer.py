@@ -26,7 +26,7 @@ from .executor import DONE, SAFETY_BRAKE, PlanExecutor
 from .ft_client import FtClient
 from .protocol import BridgeState, StopCause
 from .records import FlightRecorder, SessionLog
-from .stop_logic import CycleInputs, Decision, StopMonitor
+from .stop_logic import CycleInputs, Decision, StopKind, StopMonitor
 from .utensil import UtensilClient
 
 
@@ -60,7 +60,9 @@ class StreamConfig:
 @dataclass
 class StreamResult:
     """What a run did. lateness_us: (K,) cycle start minus its scheduled time, us; busy_us: (K,)
-    cycle work time, us; phase_stops / safety_stops: dicts with the cycle, time, phase, cause."""
+    cycle work time, us; phase_stops / safety_stops: dicts with the cycle, time, phase (and a
+    safety stop's ``cause``, a :class:`StopCause`, and ``detail``); decisions: per cycle None or
+    (cycle, StopKind, StopCause)."""
 
     cycles: int = 0
     rate_hz: float = 0.0
@@ -75,6 +77,12 @@ class StreamResult:
 
     def jitter_us(self, q: float) -> float:
         return float(np.percentile(self.lateness_us, q)) if len(self.lateness_us) else 0.0
+
+    def safety_stop_records(self) -> list[dict]:
+        """``safety_stops`` as JSON values: each cause as its label ("force_limit"), the form the
+        session summary and the JSON reports have always carried (an IntEnum would be written as
+        its code)."""
+        return [dict(s, cause=s["cause"].label) for s in self.safety_stops]
 
 
 class Streamer:
@@ -114,13 +122,12 @@ class Streamer:
             ft_status=r.status if r else 0, ft_error=self.ft.error,
             hb_age_s=u.hb_age_s, axis_error=u.axis_error, axis_state=u.axis_state, utensil_error=self.ut.error,
             q_next=tuple(float(v) for v in sp_next.q), qd_next=tuple(float(v) for v in sp_next.qd),
-            stop_frame=int(stop.cause) if stop is not None else None,
+            stop_frame=stop.cause if stop is not None else None,
             bus_error=self.ep.bus_error(), arm_fault=st.fault,
         )
 
     def _safety_stop(self, d: Decision) -> None:
-        cause = StopCause[d.cause.upper()]
-        self.ep.broadcast_stop(cause)  # first: every node on the bus stops on it
+        self.ep.broadcast_stop(d.cause)  # first: every node on the bus stops on it
         self.ut.estop()
         self.ex.safety_brake()
 
@@ -131,7 +138,7 @@ class Streamer:
             FaultActive: the monitor holds a sticky fault from an earlier stream (clear it first).
         """
         if self.monitor.fault is not None:
-            raise FaultActive(f"safety fault '{self.monitor.fault.cause}' ({self.monitor.fault.detail}) is not "
+            raise FaultActive(f"safety fault '{self.monitor.fault.cause.label}' ({self.monitor.fault.detail}) is not "
                               "cleared: call StopMonitor.clear() after fixing its cause")
         gc_on = gc.isenabled()
         if self.cfg.pause_gc:
@@ -167,10 +174,10 @@ class Streamer:
             # 2. Decide.
             x = self._inputs(k, t_in, self.ex.peek(), t - t_sched)
             d = self.monitor.evaluate(x)
-            if d.new and d.kind == "safety_stop":
+            if d.new and d.kind is StopKind.SAFETY_STOP:
                 self._safety_stop(d)
                 res.safety_stops.append({"cycle": k, "t_s": t_in, "phase": x.phase, "cause": d.cause, "detail": d.detail})
-            elif d.new and d.kind == "phase_stop":
+            elif d.new and d.kind is StopKind.PHASE_STOP:
                 res.phase_stops.append({"cycle": k, "t_s": t_in, "phase": x.phase,
                                         "phase_name": self.ex.phase_spec.name, "force_n": x.force_n,
                                         "q": self.ex.last.q.tolist()})
@@ -187,7 +194,7 @@ class Streamer:
                     # The arm will not take the bridge's brake setpoints: let it stop itself.
                     self.arm.stop()
                     arm_stopped = True
-            if step.mode != SAFETY_BRAKE and not (d.kind == "safety_stop"):
+            if step.mode is not SAFETY_BRAKE and d.kind is not StopKind.SAFETY_STOP:
                 self.ut.set_position(sp.q[self.n_arm:], sp.qd[self.n_arm:])
             # 4. Records.
             state = BridgeState.FAULT if self.monitor.fault else BridgeState.STREAMING
@@ -199,20 +206,20 @@ class Streamer:
             self.recorder.add(rec)
             if self.session is not None:
                 self.session.write_cycle(rec)
-            if d.new and d.kind == "safety_stop" and self.flight_dir is not None:
+            if d.new and d.kind is StopKind.SAFETY_STOP and self.flight_dir is not None:
                 res.flight_records.append(str(self.recorder.dump(self.flight_dir, k, d.cause)))
-            res.decisions.append((k, d.kind, d.cause) if d.kind != "none" else None)
+            res.decisions.append((k, d.kind, d.cause) if d.kind is not StopKind.NONE else None)
             if t >= next_hb:
-                cause = StopCause[self.monitor.fault.cause.upper()] if self.monitor.fault else StopCause.NONE
+                cause = self.monitor.fault.cause if self.monitor.fault else StopCause.NONE
                 self.ep.heartbeat(state, cause)
                 next_hb = t + cfg.heartbeat_period_s
             busy.append((time.perf_counter() - wall0) * 1e6)
             k += 1
-            if step.mode == DONE and t_done is None:
+            if step.mode is DONE and t_done is None:
                 t_done = t
             holding = t_done is not None and self.monitor.fault is None and t - t_done < cfg.hold_after_s
-            if (step.mode == DONE and not holding) or (k * T) > cfg.max_duration_s:
-                res.completed = step.mode == DONE and self.monitor.fault is None
+            if (step.mode is DONE and not holding) or (k * T) > cfg.max_duration_s:
+                res.completed = step.mode is DONE and self.monitor.fault is None
                 break
         res.cycles = k
         res.lateness_us = np.array(late)

@@ -6,6 +6,7 @@ import pytest
 from hw_bridge import ati, odrive as od
 from hw_bridge.ati import AtiIds, Calibration, nano25_like_calibration
 from hw_bridge.errors import ConfigError, FrameError
+from hw_bridge.frames import check_frame
 from hw_bridge.odrive import AxisState, NodeIds
 from hw_bridge.protocol import BridgeHeartbeat, BridgeState, StopCause, StopFrame
 
@@ -103,3 +104,56 @@ def test_bridge_frames_round_trip_and_rejection():
         StopFrame.decode(can.Message(arbitration_id=0, is_extended_id=False, data=b"\xff\x00"))
     with pytest.raises(FrameError, match="3 data bytes, expected 2"):
         StopFrame.decode(can.Message(arbitration_id=0, is_extended_id=False, data=b"\x01\x00\x00"))
+
+
+# One frame check for every decoder: the same rules, the device named in the message.
+ATI_DECODERS = [
+    ("ATI gauge reply 1", lambda m: ati.decode_reply1(IDS, m), 0x200, 8),
+    ("ATI gauge reply 2", lambda m: ati.decode_reply2(IDS, m), 0x201, 6),
+    ("ATI counts-per-unit reply", lambda m: ati.decode_counts_reply(IDS, m), 0x207, 8),
+]
+ODRIVE_DECODERS = [
+    ("ODrive heartbeat", lambda m: od.decode_heartbeat(NODE, m), 0x21, 8),
+    ("ODrive Estop", lambda m: od.decode_estop(NODE, m), 0x22, 0),
+    ("ODrive Set_Axis_State", lambda m: od.decode_set_axis_state(NODE, m), 0x27, 4),
+    ("ODrive Get_Encoder_Estimates", lambda m: od.decode_encoder_estimates(NODE, m), 0x29, 8),
+    ("ODrive Set_Input_Pos", lambda m: od.decode_input_pos(NODE, m), 0x2C, 8),
+]
+BRIDGE_DECODERS = [
+    ("bridge STOP", StopFrame.decode, 0x000, 2),
+    ("bridge heartbeat", BridgeHeartbeat.decode, 0x001, 4),
+]
+DECODERS = ATI_DECODERS + ODRIVE_DECODERS + BRIDGE_DECODERS
+
+
+@pytest.mark.parametrize("name, decode, can_id, dlc", DECODERS, ids=[d[0] for d in DECODERS])
+def test_a_remote_frame_is_refused_by_every_decoder_naming_the_device(name, decode, can_id, dlc):
+    msg = can.Message(arbitration_id=can_id, is_extended_id=False, is_remote_frame=True, dlc=dlc)
+    with pytest.raises(FrameError, match=rf"^{name} \(0x{can_id:03X}\): remote frame, expected a standard data frame$"):
+        decode(msg)
+
+
+@pytest.mark.parametrize("name, decode, can_id, dlc", DECODERS, ids=[d[0] for d in DECODERS])
+def test_every_decoder_applies_the_same_rules(name, decode, can_id, dlc):
+    data = b"\x00" * dlc
+    with pytest.raises(FrameError, match=rf"^{name}: extended \(29-bit\) id"):
+        decode(can.Message(arbitration_id=can_id, is_extended_id=True, data=data))
+    with pytest.raises(FrameError, match=rf"^{name}: error frame"):
+        decode(can.Message(arbitration_id=can_id, is_extended_id=False, is_error_frame=True, data=data))
+    with pytest.raises(FrameError, match=rf"^{name}: id 0x{can_id + 0x100:03X}, expected 0x{can_id:03X}$"):
+        decode(can.Message(arbitration_id=can_id + 0x100, is_extended_id=False, data=data))
+    with pytest.raises(FrameError, match=rf"^{name} \(0x{can_id:03X}\): {dlc + 1} data bytes, expected {dlc}$"):
+        decode(can.Message(arbitration_id=can_id, is_extended_id=False, data=data + b"\x00"))
+
+
+def test_check_frame_order_and_payload():
+    # An extended remote frame at another id: the first rule broken is the one reported.
+    msg = can.Message(arbitration_id=0x1234, is_extended_id=True, is_remote_frame=True, dlc=2)
+    with pytest.raises(FrameError, match="extended"):
+        check_frame(msg, 0x200, 2, "ATI", "x")
+    # A remote frame at the wrong id is reported as remote, not as the wrong id.
+    msg = can.Message(arbitration_id=0x201, is_extended_id=False, is_remote_frame=True, dlc=8)
+    with pytest.raises(FrameError, match="ODrive x \\(0x201\\): remote frame"):
+        check_frame(msg, 0x200, 8, "ODrive", "x")
+    ok = can.Message(arbitration_id=0x200, is_extended_id=False, data=b"\x01\x02")
+    assert check_frame(ok, 0x200, 2, "ATI", "x") == b"\x01\x02"

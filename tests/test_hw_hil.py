@@ -15,6 +15,7 @@ from hw_bridge.hil import HilWorld, default_wall_at_m, prepare, run_once, tip_in
 from hw_bridge.protocol import StopCause, StopFrame
 from hw_bridge.replay import replay
 from hw_bridge.sim.wrench import synthesize_wall_push_series
+from hw_bridge.stop_logic import StopKind
 
 
 @pytest.fixture(scope="module")
@@ -81,7 +82,11 @@ def test_every_fault_ends_in_a_safe_stop(push, fault, tmp_path):
     assert r.flight_records and (tmp_path / fault / "summary.json").is_file()
     rep = replay(tmp_path / fault)
     assert rep.same and rep.can_log_complete
-    assert rep.decisions[0] == (r.safety_stops[0]["cycle"], "safety_stop", EXPECTED_CAUSE[fault])
+    assert rep.stops[0] == (r.safety_stops[0]["cycle"], StopKind.SAFETY_STOP, EXPECTED_CAUSE[fault])
+    assert rep.decisions[0] == (r.safety_stops[0]["cycle"], "safety_stop", EXPECTED_CAUSE[fault].label)
+    # The session summary keeps the log's labels.
+    summary = json.loads((tmp_path / fault / "summary.json").read_text())
+    assert summary["safety_stops"][0]["cause"] == EXPECTED_CAUSE[fault].label
     if fault == "force_spike":
         assert run.stop_latency_ms is not None and run.stop_latency_ms < 50.0
 
@@ -104,13 +109,13 @@ def test_joint_limit_about_to_be_violated_stops_before_it_is(push):
     robot, _, _ = push
     run = _limit_run(push)
     s = run.result.safety_stops[0]
-    assert s["cause"] == "joint_limit"
+    assert s["cause"] is StopCause.JOINT_LIMIT
     assert "joint 3" in s["detail"]
 
 
 def test_speed_limit_stops(push):
     run = _limit_run(push, speed=True)
-    assert run.result.safety_stops[0]["cause"] == "speed_limit"
+    assert run.result.safety_stops[0]["cause"] is StopCause.SPEED_LIMIT
 
 
 def test_stop_frame_from_another_node_stops_everything(push):
@@ -132,10 +137,22 @@ def test_stop_frame_from_another_node_stops_everything(push):
             if k == 50:  # an operator's e-stop node on the same bus
                 world.dev_bus.send(StopFrame(StopCause.OPERATOR, 0x33).encode())
 
-        res = Streamer(ex, world.ft, world.utensil, world.arm, world.endpoint, mon, clock, StreamConfig(),
+        ep, sent = world.endpoint, []
+        broadcast_stop, heartbeat = ep.broadcast_stop, ep.heartbeat
+        ep.broadcast_stop = lambda cause: (sent.append(("stop", cause)), broadcast_stop(cause))
+        ep.heartbeat = lambda state, cause: (sent.append(("hb", cause)), heartbeat(state, cause))
+        res = Streamer(ex, world.ft, world.utensil, world.arm, ep, mon, clock, StreamConfig(),
                        on_cycle=on_cycle).run()
         s = res.safety_stops[0]
-        assert s["cause"] == "stop_frame" and 50 <= s["cycle"] <= 52
+        assert s["cause"] is StopCause.STOP_FRAME and 50 <= s["cycle"] <= 52
+        assert "cause operator, code 13" in s["detail"]
+        assert res.decisions[s["cycle"]] == (s["cycle"], StopKind.SAFETY_STOP, StopCause.STOP_FRAME)
+        assert mon.fault.kind is StopKind.SAFETY_STOP and mon.fault.cause is StopCause.STOP_FRAME
+        # The STOP broadcast and every heartbeat after it carry the enum, not its name.
+        assert [c for what, c in sent if what == "stop"] == [StopCause.STOP_FRAME]
+        after = sent[[what for what, _ in sent].index("stop"):]
+        assert {c for what, c in after if what == "hb"} == {StopCause.STOP_FRAME}
+        assert all(type(c) is StopCause for _, c in sent)
         assert all(a.state == 1 for a in world.axes)  # the STOP frame disarmed the axes too
         assert mon.fault is not None  # sticky: a new stream is refused until it is cleared
         with pytest.raises(FaultActive, match="'stop_frame' .* is not cleared"):
@@ -195,7 +212,7 @@ def test_an_arm_that_faults_is_stopped_on_its_own_side(push):
                        world.utensil, arm, world.endpoint,
                        StopMonitor(MonitorConfig(), lim.position_min, lim.position_max, lim.velocity), clock,
                        StreamConfig()).run()
-        assert res.safety_stops[0]["cause"] == "arm_fault" and res.safety_stops[0]["cycle"] == 51
+        assert res.safety_stops[0]["cause"] is StopCause.ARM_FAULT and res.safety_stops[0]["cycle"] == 51
         assert arm.stops == 1  # once, however many brake setpoints it refused
         assert all(a.state == 1 for a in world.axes)  # utensil Estopped
     finally:

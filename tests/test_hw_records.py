@@ -6,15 +6,17 @@ import pytest
 
 from hw_bridge.errors import LogFormatError
 from hw_bridge.hil import prepare, run_once
+from hw_bridge.protocol import StopCause
 from hw_bridge.records import FlightRecorder, SessionLog
 from hw_bridge.replay import replay
+from hw_bridge.stop_logic import StopKind
 
 
 def test_flight_recorder_keeps_the_last_two_seconds(tmp_path):
     fr = FlightRecorder(rate_hz=500.0)
     for k in range(3000):
         fr.add({"k": k})
-    p = fr.dump(tmp_path, 2999, "force_limit")
+    p = fr.dump(tmp_path, 2999, StopCause.FORCE_LIMIT)
     d = json.loads(p.read_text())
     assert p.name == "flight-0002999-force_limit.json" and d["cause"] == "force_limit"
     assert [c["k"] for c in d["cycles"]] == list(range(2000, 3000))
@@ -55,7 +57,10 @@ def test_replay_shows_the_same_decisions_at_the_same_cycles(session):
     d, run = session
     rep = replay(d)
     assert rep.same and rep.cycles == run.result.cycles
-    assert rep.decisions == [(s["cycle"], "safety_stop", s["cause"]) for s in run.result.safety_stops]
+    assert rep.stops == [(s["cycle"], StopKind.SAFETY_STOP, s["cause"]) for s in run.result.safety_stops]
+    assert rep.stops[0][2] is StopCause.FORCE_LIMIT
+    # The report's JSON form keeps the labels the log writes.
+    assert rep.to_dict()["decisions"] == [(s["cycle"], "safety_stop", "force_limit") for s in run.result.safety_stops]
     assert rep.can_frames > 0 and rep.can_log_complete
     # Every recorded force was rebuilt from the frames on the bus (calibration + tare).
     assert rep.ft_readings_in_can >= rep.ft_seq_max > 20 and not rep.ft_mismatches
@@ -87,6 +92,37 @@ def test_replay_detects_a_changed_record(session, tmp_path):
     (tmp_path / "cycles.jsonl").write_text("\n".join(lines) + "\n")
     rep = replay(tmp_path)
     assert not rep.same and rep.mismatches[0]["cycle"] == k
+
+
+def _copy_with_decision(d, tmp_path, k, **decision):
+    for f in d.iterdir():
+        (tmp_path / f.name).write_bytes(f.read_bytes())
+    lines = (tmp_path / "cycles.jsonl").read_text().splitlines()
+    rec = json.loads(lines[k])
+    rec["decision"].update(decision)
+    lines[k] = json.dumps(rec)
+    (tmp_path / "cycles.jsonl").write_text("\n".join(lines) + "\n")
+
+
+def test_replay_compares_the_recorded_cause_as_a_stop_cause(session, tmp_path):
+    d, run = session
+    k = run.result.safety_stops[0]["cycle"]
+    _copy_with_decision(d, tmp_path, k, cause="ft_stale")  # a known cause, but not the one replayed
+    rep = replay(tmp_path)
+    assert not rep.same and rep.mismatches[0]["cycle"] == k
+    assert rep.mismatches[0]["replayed"]["cause"] == "force_limit"
+
+
+@pytest.mark.parametrize("decision, match", [
+    (dict(cause="force_limt"), r"cycles.jsonl:\d+: decision: unknown stop cause 'force_limt'; known: none, force_limit"),
+    (dict(kind="safety"), r"unknown kind 'safety'; known: none, phase_stop, safety_stop"),
+    (dict(cause="none"), r"a safety_stop decision with cause none"),
+])
+def test_replay_rejects_unknown_kinds_and_causes(session, tmp_path, decision, match):
+    d, run = session
+    _copy_with_decision(d, tmp_path, run.result.safety_stops[0]["cycle"], **decision)
+    with pytest.raises(LogFormatError, match=match):
+        replay(tmp_path)
 
 
 def test_replay_of_a_crashed_session_with_a_half_written_line(session, tmp_path):
