@@ -3,8 +3,9 @@ import numpy as np
 import pytest
 
 from hw_bridge.errors import ConfigError
-from hw_bridge.trial_logger import TrialLogger, on_fork
+from hw_bridge.food_on_fork import on_fork
 from perception.spanet_soft import read_dataset
+from repeat_feeding.trial_logger import TrialLogger
 from skills import FoodItem
 
 
