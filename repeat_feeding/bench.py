@@ -29,14 +29,18 @@ import time
 
 import numpy as np
 
-TARGET_S = {"fast": 60.0, "full": 10.0}
+from .quality import Quality
+
+#: Wall-time target of one plate per quality, s.
+TARGET_S: dict[Quality, float] = {Quality.FAST: 60.0, Quality.FULL: 10.0}
 
 
-def run(plate: str = "plate_08", quality: str = "fast", arch: str = "cpu") -> dict:
+def run(plate: str = "plate_08", quality: Quality | str = Quality.FAST, arch: str = "cpu") -> dict:
     import perception
 
     from .pipeline import LoopConfig, run_plate
 
+    quality = Quality(quality)
     obs, _ = perception.synthetic.load_plate(plate)
     cfg = LoopConfig(quality=quality, arch=arch)
     runs = []
@@ -66,21 +70,21 @@ def run(plate: str = "plate_08", quality: str = "fast", arch: str = "cpu") -> di
     }
 
 
-def sim2real_round_trip(plates: list[str], quality: str = "fast") -> dict:
+def sim2real_round_trip(plates: list[str], quality: Quality | str = Quality.FAST) -> dict:
     """perception.bench metrics of each plate's unchanged Sim2Real render at ``quality``."""
     import perception
     from perception.bench import evaluate, summarize
     from perception.real2sim import real2sim
     from perception.sim2real import sim2real_camera
 
-    from .simulate import QUALITY, SimItem, render_items
+    from .simulate import SimItem, render_items
 
-    q = QUALITY[quality]
+    q = Quality(quality).settings
     out = []
     for name in plates:
         obs, gt = perception.synthetic.load_plate(name)
-        content = real2sim(obs, perception.segment(obs), plate=gt.plate, dx_m=q["dx"],
-                           particles_per_cell=q["particles_per_cell"])
+        content = real2sim(obs, perception.segment(obs), plate=gt.plate, dx_m=q.dx_m,
+                           particles_per_cell=q.particles_per_cell)
         items = [SimItem.from_content(c) for c in content.items]
         sim = render_items(np.concatenate([s.positions_m for s in items]), items, sim2real_camera(obs), gt.plate)
         out.append(evaluate(sim, gt, name=name, particles=False))
@@ -91,7 +95,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m repeat_feeding.bench", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--plate", default="plate_08", help="synthetic plate (default plate_08: three items, one simulated)")
-    ap.add_argument("--quality", choices=("fast", "full"), default="fast")
+    ap.add_argument("--quality", choices=[q.value for q in Quality], default=Quality.FAST.value)
     ap.add_argument("--arch", choices=("auto", "cpu", "gpu"), default="cpu")
     ap.add_argument("--json", action="store_true", help="print the result as JSON")
     ap.add_argument("--sim2real", action="store_true",

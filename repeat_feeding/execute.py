@@ -20,7 +20,7 @@ import skills
 from skills import FoodItem, Plate, SkillKind, SkillPlan
 
 from .decision import ACQUISITION_ACTIONS, after_execution
-from .pipeline import PlateResult, _key, reobserve
+from .pipeline import PlateResult, plan_key, reobserve
 
 
 class World(Protocol):
@@ -94,7 +94,7 @@ def execute_plate(result: PlateResult, world: World, predictor=None) -> list[Ite
         item, success = r.item, d.direct
         if pre:
             skill = pre[0].skill
-            plan = r.plans[_key(skill, None)]
+            plan = r.plans[plan_key(skill, None)]
             expected = r.outcome_items.get(skill, r.item).xy
             state = {"item": None}
 
@@ -102,14 +102,14 @@ def execute_plate(result: PlateResult, world: World, predictor=None) -> list[Ite
                 world.act(plan)
                 ex.executed.append(skill)
                 seen = reobserve(world.observe(), r.item.food_class, expected, plate, predictor)
-                if isinstance(seen, str):
-                    ex.notes.append(f"after {skill}: {seen}")
+                if not seen.found:
+                    ex.notes.append(f"after {skill}: {seen.detail}")
                     state["item"] = None
                     ex.reobserved.append(0.0)
                     return np.zeros(len(ACQUISITION_ACTIONS))
-                state["item"] = seen[0]
-                ex.reobserved.append(float(np.max(seen[1])))
-                return seen[1]
+                state["item"] = seen.item
+                ex.reobserved.append(float(np.max(seen.success)))
+                return seen.success
 
             first = run_and_look()
             d, success, runs = after_execution(d, first, lambda _skill: run_and_look())
@@ -149,13 +149,13 @@ class SimWorld:
         import perception
         from perception.real2sim import real2sim
 
-        from .simulate import QUALITY, SimItem
+        from .simulate import SimItem
 
         cfg = result.config
-        q = QUALITY[cfg.quality]
+        q = cfg.quality.settings
         inst = perception.segment(observation)
-        content = real2sim(observation, inst, plate=result.plate, dx_m=q["dx"],
-                           particles_per_cell=q["particles_per_cell"], seed=cfg.seed)
+        content = real2sim(observation, inst, plate=result.plate, dx_m=q.dx_m,
+                           particles_per_cell=q.particles_per_cell, seed=cfg.seed)
         self.items = [SimItem.from_content(c) for c in content.items]
         self.observation, self.plate, self.config = observation, result.plate, cfg
         self.log: list[str] = []

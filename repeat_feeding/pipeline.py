@@ -7,6 +7,7 @@ validation on the chosen robot.
 """
 from __future__ import annotations
 
+import enum
 import os
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -20,7 +21,8 @@ import skills
 from skills import FoodItem, Plate, SkillKind, SkillPlan
 
 from .decision import ACQUISITION_ACTIONS, PRE_ACQUISITION_ACTIONS, Candidate, Decision, decide
-from .simulate import QUALITY, SimItem, SimOutcome, simulate_candidates
+from .quality import Quality
+from .simulate import SimItem, SimOutcome, simulate_candidates
 
 PLAN_SCHEMA_VERSION = 1
 #: A re-segmented outcome instance belongs to the target item when it is of the target's food
@@ -36,7 +38,8 @@ class LoopConfig:
     Attributes:
         robot: embodiment name (robots.available()).
         threshold: direct acquisition at or above this predicted success (paper: 0.7).
-        quality: "fast" or "full" (simulation resolution; see repeat_feeding.simulate.QUALITY).
+        quality: simulation resolution, a :class:`~repeat_feeding.quality.Quality` (its string,
+            "fast" or "full", is taken too).
         arch: Taichi arch: "auto", "cpu" or "gpu" (= CUDA, else Vulkan).
         checkpoint: SPANet-soft checkpoint path, or None for the feature prior.
         candidates: pre-acquisition actions to simulate.
@@ -45,15 +48,14 @@ class LoopConfig:
 
     robot: str = "kinova_gen3_7dof"
     threshold: float = 0.7
-    quality: str = "fast"
+    quality: Quality = Quality.FAST
     arch: str = "auto"
     checkpoint: str | None = None
     candidates: tuple[str, ...] = PRE_ACQUISITION_ACTIONS
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if self.quality not in QUALITY:
-            raise ValueError(f"quality = {self.quality!r}; allowed: {', '.join(QUALITY)}")
+        object.__setattr__(self, "quality", Quality(self.quality))  # ValueError naming the allowed ones
         if self.arch not in ("auto", "cpu", "gpu"):
             raise ValueError(f"arch = {self.arch!r}; allowed: auto, cpu, gpu")
         if not 0.0 < self.threshold <= 1.0:
@@ -96,7 +98,7 @@ class PlateResult:
             d = r.decision
             steps = []
             for s in d.steps:
-                key = _key(s.skill, _after(d, s))
+                key = plan_key(s.skill, _after(d, s))
                 plan = r.plans.get(key)
                 rep = r.reports.get(key)
                 steps.append({
@@ -127,7 +129,9 @@ class PlateResult:
                 "timings_s": self.timings_s, "messages": self.messages}
 
 
-def _key(skill: str, after: str | None) -> str:
+def plan_key(skill: str, after: str | None) -> str:
+    """The key of a skill's plan and report in :class:`ItemResult`: planned for the item as
+    observed (``after`` None) or as the pre-acquisition ``after`` left it in simulation."""
     return skill if after is None else f"{skill}@after:{after}"
 
 
@@ -198,8 +202,8 @@ def run_plate(observation, config: LoopConfig, plate: Plate | None = None,
             plan = skills.get(skill).for_food(food, plate).plan(food, plate)
             rep = robots.validate(robot, plan, plate=placed)
             timer.add("validate", time.perf_counter() - t0)
-            _res.plans[_key(skill, after)] = plan
-            _res.reports[_key(skill, after)] = rep
+            _res.plans[plan_key(skill, after)] = plan
+            _res.reports[plan_key(skill, after)] = rep
             return None if rep.feasible else "; ".join(rep.reasons)
 
         def simulate(actions, _i=i, _res=res):
@@ -207,9 +211,9 @@ def run_plate(observation, config: LoopConfig, plate: Plate | None = None,
             if full_content is None:
                 t0 = time.perf_counter()
                 say("reconstructing particles (Real2Sim)")
-                q = QUALITY[config.quality]
-                full_content = real2sim(observation, instances, plate=plate, dx_m=q["dx"],
-                                        particles_per_cell=q["particles_per_cell"], seed=config.seed)
+                q = config.quality.settings
+                full_content = real2sim(observation, instances, plate=plate, dx_m=q.dx_m,
+                                        particles_per_cell=q.particles_per_cell, seed=config.seed)
                 timer.add("real2sim_particles", time.perf_counter() - t0)
             return _simulate_item(observation, full_content, _i, actions, plate, config, predictor, _res, timer, say)
 
@@ -218,8 +222,50 @@ def run_plate(observation, config: LoopConfig, plate: Plate | None = None,
     return PlateResult(config, predictor.description, plate, results, timer.t)
 
 
-def reobserve(observation, food_class: str, near_xy: np.ndarray, plate: Plate, predictor
-              ) -> tuple[FoodItem, np.ndarray] | str:
+class ReobserveFailure(enum.StrEnum):
+    """Why an item was not seen again."""
+
+    NOT_SIMULATED = "not_simulated"  # the candidate's simulation gave no outcome to look at
+    NO_FOOD = "no_food"  # segmentation found no food at all
+    ITEM_NOT_FOUND = "item_not_found"  # no instance of the item's food near where it should be
+
+
+@dataclass(frozen=True, eq=False)
+class Reobservation:
+    """An item looked for again in a new observation: found, or why not.
+
+    Attributes:
+        item: the best-predicted matching FoodItem (plate frame), or None when not found.
+        success: (3,) predicted success of skills.ACQUISITION (skewer, scoop, twirl), or None.
+        failure: why the item was not found; None when it was.
+        detail: the reason in words ("" when found).
+    """
+
+    item: FoodItem | None
+    success: np.ndarray | None
+    failure: ReobserveFailure | None = None
+    detail: str = ""
+
+    def __post_init__(self) -> None:
+        if (self.failure is None) != (self.item is not None and self.success is not None):
+            raise ValueError("a Reobservation has an item and its success, or a failure, not both or neither")
+
+    @classmethod
+    def seen(cls, item: FoodItem, success: np.ndarray) -> Reobservation:
+        """The item was found with this (3,) success."""
+        return cls(item, np.asarray(success, dtype=float))
+
+    @classmethod
+    def lost(cls, failure: ReobserveFailure, detail: str) -> Reobservation:
+        """The item was not found, for ``failure`` (``detail`` in words)."""
+        return cls(None, None, ReobserveFailure(failure), detail)
+
+    @property
+    def found(self) -> bool:
+        return self.failure is None
+
+
+def reobserve(observation, food_class: str, near_xy: np.ndarray, plate: Plate, predictor) -> Reobservation:
     """Find an item again in a new observation (a rendered outcome, or the camera after the
     robot acted) and predict its success.
 
@@ -231,7 +277,8 @@ def reobserve(observation, food_class: str, near_xy: np.ndarray, plate: Plate, p
             frame, m; instances within :data:`MATCH_RADIUS_M` count (a cut makes two pieces).
         plate: the plate; predictor: as for :func:`run_plate`.
     Returns:
-        (the best-predicted matching FoodItem, its (3,) success), or why none was found.
+        :class:`Reobservation`: the best-predicted matching FoodItem and its (3,) success, or
+        why none was found.
     """
     import perception
     from perception.real2sim import real2sim
@@ -239,17 +286,17 @@ def reobserve(observation, food_class: str, near_xy: np.ndarray, plate: Plate, p
 
     inst = perception.segment(observation)
     if not inst:
-        return "no food found in the outcome"
+        return Reobservation.lost(ReobserveFailure.NO_FOOD, "no food found in the outcome")
     content = real2sim(observation, inst, plate=plate, make_particles=False)
     near = [k for k, it in enumerate(content.food_items)
             if it.food_class == food_class and np.linalg.norm(it.xy - np.asarray(near_xy)) < MATCH_RADIUS_M]
     if not near:
-        return "the item was not found again in the outcome"
+        return Reobservation.lost(ReobserveFailure.ITEM_NOT_FOUND, "the item was not found again in the outcome")
     its = [content.food_items[k] for k in near]
     crops = np.stack([crop_item(observation.rgb, inst[k].mask) for k in near])
     p = predictor.predict(its, crops)
     best = int(np.argmax(p.max(axis=1)))
-    return its[best], p[best]
+    return Reobservation.seen(its[best], p[best])
 
 
 def _simulate_item(observation, content, index: int, actions, plate: Plate, config: LoopConfig, predictor,
@@ -267,9 +314,9 @@ def _simulate_item(observation, content, index: int, actions, plate: Plate, conf
     timer.add("simulate", time.perf_counter() - t0)
     cands = []
     t0 = time.perf_counter()
-    def look(o):
+    def look(o: SimOutcome) -> Reobservation:
         if o.error is not None:
-            return o.error
+            return Reobservation.lost(ReobserveFailure.NOT_SIMULATED, o.error)
         target = o.positions_m[o.item_slices[index]].mean(axis=0)[:2]
         return reobserve(perception.Observation(o.rgb, o.depth, observation.K, observation.camera_pose,
                                                 o.particle_spacing_m),
@@ -280,10 +327,10 @@ def _simulate_item(observation, content, index: int, actions, plate: Plate, conf
         seen_all = list(pool.map(look, outcomes))
     for o, seen in zip(outcomes, seen_all):
         res.outcomes[o.action] = o
-        if isinstance(seen, str):
-            cands.append(Candidate(o.action, None, o.sim_time_s, seen))
+        if not seen.found:
+            cands.append(Candidate(o.action, None, o.sim_time_s, seen.detail))
             continue
-        res.outcome_items[o.action] = seen[0]
-        cands.append(Candidate(o.action, seen[1], o.sim_time_s))
+        res.outcome_items[o.action] = seen.item
+        cands.append(Candidate(o.action, seen.success, o.sim_time_s))
     timer.add("sim2real_repredict", time.perf_counter() - t0)
     return cands

@@ -9,7 +9,7 @@ import numpy as np
 from skills import SkillKind
 from skills.files import write_atomic
 
-from .pipeline import PlateResult
+from .pipeline import PlateResult, plan_key
 
 
 def summary_text(result: PlateResult) -> str:
@@ -55,7 +55,7 @@ def draw_plan(obs, result: PlateResult) -> np.ndarray:
             if s.purpose is SkillKind.ACQUISITION:
                 pre = [x.skill for x in r.decision.steps if x.purpose is SkillKind.PRE_ACQUISITION]
                 after = pre[0] if pre else None
-            plan = r.plans.get(s.skill if after is None else f"{s.skill}@after:{after}")
+            plan = r.plans.get(plan_key(s.skill, after))
             if plan is None:
                 continue
             pts = np.concatenate([p.tip_pos_m for p in plan.phases if p.contact] or [plan.stacked()["tip_pos_m"]])

@@ -10,6 +10,7 @@ rendered once, after the action (render on demand).
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, replace
@@ -19,18 +20,9 @@ import numpy as np
 import mpm
 from skills import FoodItem, Plate, SkillPlan, Phase
 
-#: Simulation settings per ``--quality``: grid spacing, particles per cell (None: each food
-#: preset's adaptive density), how much faster than planned the fork may move in simulation
-#: (see :func:`speedup_for`), how long the food settles after the last contact, s, and the CFL
-#: number of the time step. At "fast", CFL 0.5 instead of mpm's default 0.4 moved plate_08's
-#: candidate outcomes by < 0.4 mm and their peak forces by < 6 %; pushes that end on the force
-#: threshold ended within 4 mm (plate_07's banana) — for 25 % fewer substeps.
-QUALITY = {
-    "fast": {"dx": 0.006, "particles_per_cell": 2.0, "max_speedup": 8.0, "max_speed_m_s": 0.6,
-             "max_accel_m_s2": 4.9, "settle_s": 0.05, "cfl": 0.5},
-    "full": {"dx": 0.004, "particles_per_cell": None, "max_speedup": 1.0, "max_speed_m_s": 0.6,
-             "max_accel_m_s2": 4.9, "settle_s": 0.2, "cfl": 0.4},
-}
+# QUALITY and QualitySettings are re-exported: callers and tests take them from here.
+from .quality import QUALITY, Quality, QualitySettings  # noqa: F401
+
 PRE_CONTACT_S = 0.05
 CHUNK_S = 0.02  # simulated time between checks whether every copy is done, s
 
@@ -91,7 +83,7 @@ def contact_window(plan: SkillPlan) -> tuple[float, float]:
     return t0, float(plan.phases[idx[-1]].t_s[-1])
 
 
-def speedup_for(plan: SkillPlan, quality: str) -> float:
+def speedup_for(plan: SkillPlan, quality: Quality | str) -> float:
     """How much faster than planned a candidate's contact window is simulated (>= 1).
 
     The foods respond quasi-statically to the fork: their elastic wave speeds (6-18 m/s, see
@@ -103,7 +95,7 @@ def speedup_for(plan: SkillPlan, quality: str) -> float:
     (half of gravity: the food the fork carries or pushes is not thrown), at most
     ``max_speedup``.
     """
-    q = QUALITY[quality]
+    q = Quality(quality).settings
     v_peak, a_peak = 0.0, 0.0
     for p in plan.phases:
         if not p.contact or len(p.t_s) < 2:
@@ -116,11 +108,11 @@ def speedup_for(plan: SkillPlan, quality: str) -> float:
         if len(v) > 1:
             a = np.diff(v, axis=0) / (0.5 * (dt[1:] + dt[:-1]))[:, None]
             a_peak = max(a_peak, float(np.max(np.linalg.norm(a, axis=1))))
-    s = q["max_speedup"]
+    s = q.max_speedup
     if v_peak > 0:
-        s = min(s, q["max_speed_m_s"] / v_peak)
+        s = min(s, q.max_speed_m_s / v_peak)
     if a_peak > 0:
-        s = min(s, math.sqrt(q["max_accel_m_s2"] / a_peak))
+        s = min(s, math.sqrt(q.max_accel_m_s2 / a_peak))
     return float(max(1.0, s))
 
 
@@ -134,8 +126,9 @@ def window_plan(plan: SkillPlan, speedup: float, settle_s: float) -> tuple[Skill
         keep = (p.t_s >= t0 - 1e-9) & (p.t_s <= t1 + 1e-9)
         if not np.any(keep):
             continue
-        phases.append(Phase(p.name, (p.t_s[keep] - t0) / speedup, p.tip_pos_m[keep], p.tip_quat[keep],
-                            p.pitch_rad[keep], p.roll_rad[keep], p.limit_force_n, p.end_force_n, p.contact))
+        phases.append(dataclasses.replace(p, t_s=(p.t_s[keep] - t0) / speedup, tip_pos_m=p.tip_pos_m[keep],
+                                          tip_quat=p.tip_quat[keep], pitch_rad=p.pitch_rad[keep],
+                                          roll_rad=p.roll_rad[keep]))
     out = SkillPlan(plan.skill, tuple(phases), plan.params, plan.plate, plan.food)
     return out, (t_end - t0) / speedup + settle_s
 
@@ -207,7 +200,7 @@ def _target(items: list[SimItem], plan: SkillPlan) -> int | None:
     return int(np.argmin([np.linalg.norm(s.positions_m[:, :2].mean(axis=0) - c) for s in items]))
 
 
-def build_scene(items: list[SimItem], plate: Plate, quality: str, arch: str, batch: int, seed: int = 0,
+def build_scene(items: list[SimItem], plate: Plate, quality: Quality | str, arch: str, batch: int, seed: int = 0,
                 top_m: float = 0.08, xy_box: np.ndarray | None = None):
     """An MPM scene of the plate with the items' particles (plate frame = scene frame).
 
@@ -215,17 +208,18 @@ def build_scene(items: list[SimItem], plate: Plate, quality: str, arch: str, bat
     y1), m, limits the domain to the part of the plate where something happens (default: the
     whole plate). Both keep the grid small.
     """
-    q = QUALITY[quality]
-    pad = 5 * q["dx"]  # the engine keeps a few wall cells free at each side
+    quality = Quality(quality)
+    q = quality.settings
+    pad = 5 * q.dx_m  # the engine keeps a few wall cells free at each side
     r = _half_width(plate, quality)
     lo, hi = np.array([-r, -r]), np.array([r, r])
     if xy_box is not None:
         lo, hi = np.maximum(lo, np.asarray(xy_box[:2]) - pad), np.minimum(hi, np.asarray(xy_box[2:]) + pad)
-    scene = mpm.Scene(lower=(lo[0], lo[1], -0.006 - pad), upper=(hi[0], hi[1], top_m + pad), dx=q["dx"], arch=arch,
-                      seed=seed, batch=batch, cfl=q["cfl"])
+    scene = mpm.Scene(lower=(lo[0], lo[1], -0.006 - pad), upper=(hi[0], hi[1], top_m + pad), dx=q.dx_m, arch=arch,
+                      seed=seed, batch=batch, cfl=q.cfl)
     # A thin SDF plate leaks particles at coarse grids: make it (and its rim) >= 2 cells thick.
-    scene.add_plate(Plate(plate.radius_m, plate.rim_height_m), rim_width_m=max(0.008, 2 * q["dx"]),
-                    thickness_m=max(0.004, 2 * q["dx"]))
+    scene.add_plate(Plate(plate.radius_m, plate.rim_height_m), rim_width_m=max(0.008, 2 * q.dx_m),
+                    thickness_m=max(0.004, 2 * q.dx_m))
     bodies = []
     for s in items:
         preset = mpm.foods.get(s.preset)
@@ -238,12 +232,12 @@ def build_scene(items: list[SimItem], plate: Plate, quality: str, arch: str, bat
     return scene, bodies
 
 
-def _half_width(plate: Plate, quality: str) -> float:
+def _half_width(plate: Plate, quality: Quality | str) -> float:
     """Half the side of the uncropped domain: the plate, its rim and the wall cells, m."""
-    return plate.radius_m + 0.012 + 5 * QUALITY[quality]["dx"]
+    return plate.radius_m + 0.012 + 5 * Quality(quality).settings.dx_m
 
 
-def _at_a_cut_edge(scene, x: np.ndarray, plate: Plate, quality: str) -> bool:
+def _at_a_cut_edge(scene, x: np.ndarray, plate: Plate, quality: Quality | str) -> bool:
     """Whether particles came within the wall cells of a side where the domain was cropped:
     there the engine's wall would have held food the real plate does not."""
     full = _half_width(plate, quality)
@@ -255,7 +249,7 @@ def _at_a_cut_edge(scene, x: np.ndarray, plate: Plate, quality: str) -> bool:
 
 
 def simulate_candidates(items: list[SimItem], plate: Plate, plans: dict[str, SkillPlan], camera: "mpm.Camera",
-                        quality: str = "fast", arch: str = "auto", seed: int = 0) -> list[SimOutcome]:
+                        quality: Quality | str = Quality.FAST, arch: str = "auto", seed: int = 0) -> list[SimOutcome]:
     """Run the candidate plans from the same start state, batched, and render each outcome once.
 
     All candidates run as copies of one scene holding the items any of them can disturb (see
@@ -264,12 +258,11 @@ def simulate_candidates(items: list[SimItem], plate: Plate, plans: dict[str, Ski
     per plan, in the order of ``plans``, with every item's particles (bystanders where they
     were). A diverged simulation drops the candidates with the reason; the caller goes on.
     """
-    if quality not in QUALITY:
-        raise ValueError(f"quality = {quality!r}; allowed: {', '.join(QUALITY)}")
-    q = QUALITY[quality]
+    quality = Quality(quality)  # ValueError naming the allowed qualities
+    q = quality.settings
     # the scene's default particle volume, made explicit: the renderer sizes splats from it
-    items = [s if s.particle_volume_m3 else replace(s, particle_volume_m3=(q["dx"] / 2) ** 3) for s in items]
-    windowed = {a: window_plan(p, speedup_for(p, quality), q["settle_s"]) for a, p in plans.items()}
+    items = [s if s.particle_volume_m3 else replace(s, particle_volume_m3=(q.dx_m / 2) ** 3) for s in items]
+    windowed = {a: window_plan(p, speedup_for(p, quality), q.settle_s) for a, p in plans.items()}
     sel = tuple(sorted(set().union(*(reach(items, w) for w, _ in windowed.values())))) if windowed else ()
     if not sel:  # the fork touches nothing: every outcome is the start state
         return [_unchanged(items, a, camera, plate) for a in plans]

@@ -6,7 +6,7 @@ import pytest
 import skills
 from repeat_feeding import execute
 from repeat_feeding.decision import Decision, Step
-from repeat_feeding.pipeline import ItemResult, LoopConfig, PlateResult
+from repeat_feeding.pipeline import ItemResult, LoopConfig, PlateResult, Reobservation, ReobserveFailure
 
 PLATE = skills.Plate(0.11, 0.02)
 BANANA = skills.FoodItem("banana", (0.03, 0.02, 0.0), 0.3, (0.025, 0.012), 0.025, 5e-6, "isolated", True,
@@ -46,7 +46,7 @@ def _script(monkeypatch, answers):
 
 
 def test_improved_after_the_first_run_no_repeat_and_acquire_the_item_as_seen(monkeypatch):
-    _script(monkeypatch, [(FLAT, np.array([0.8, 0.4, 0.02]))])
+    _script(monkeypatch, [Reobservation.seen(FLAT, np.array([0.8, 0.4, 0.02]))])
     world = ScriptedWorld()
     (ex,) = execute.execute_plate(_plan_result(), world, predictor=object())
     assert world.acted == ["flip", "skewer"] and ex.executed == ["flip", "skewer"]
@@ -57,8 +57,8 @@ def test_improved_after_the_first_run_no_repeat_and_acquire_the_item_as_seen(mon
 
 
 def test_not_improved_repeats_the_pre_acquisition_exactly_once(monkeypatch):
-    still_on_side = (BANANA, np.array([0.3, 0.25, 0.02]))
-    _script(monkeypatch, [still_on_side, (FLAT, np.array([0.8, 0.4, 0.02]))])
+    still_on_side = Reobservation.seen(BANANA, np.array([0.3, 0.25, 0.02]))
+    _script(monkeypatch, [still_on_side, Reobservation.seen(FLAT, np.array([0.8, 0.4, 0.02]))])
     world = ScriptedWorld()
     (ex,) = execute.execute_plate(_plan_result(), world, predictor=object())
     assert world.acted == ["flip", "flip", "skewer"]
@@ -66,7 +66,7 @@ def test_not_improved_repeats_the_pre_acquisition_exactly_once(monkeypatch):
 
 
 def test_still_not_improved_after_the_repeat_acquires_the_best_anyway(monkeypatch):
-    still = (BANANA, np.array([0.3, 0.25, 0.02]))
+    still = Reobservation.seen(BANANA, np.array([0.3, 0.25, 0.02]))
     _script(monkeypatch, [still, still])
     world = ScriptedWorld()
     (ex,) = execute.execute_plate(_plan_result(), world, predictor=object())
@@ -74,11 +74,22 @@ def test_still_not_improved_after_the_repeat_acquires_the_best_anyway(monkeypatc
 
 
 def test_an_item_lost_by_the_pre_acquisition_is_not_acquired(monkeypatch):
-    _script(monkeypatch, ["the item was not found again in the outcome"] * 2)
+    _script(monkeypatch, [Reobservation.lost(ReobserveFailure.ITEM_NOT_FOUND, "the item was not found again")] * 2)
     world = ScriptedWorld()
     (ex,) = execute.execute_plate(_plan_result(), world, predictor=object())
     assert world.acted == ["flip", "flip"] and ex.acquisition is None
     assert any("lost" in n for n in ex.notes)
+    assert "after flip: the item was not found again" in ex.notes
+
+
+def test_a_reobservation_is_found_or_lost_never_both():
+    assert Reobservation.seen(FLAT, [0.8, 0.4, 0.02]).found
+    lost = Reobservation.lost("no_food", "no food found in the outcome")
+    assert not lost.found and lost.failure is ReobserveFailure.NO_FOOD and lost.item is None
+    with pytest.raises(ValueError, match="not both or neither"):
+        Reobservation(FLAT, None)
+    with pytest.raises(ValueError, match="not both or neither"):
+        Reobservation(FLAT, np.zeros(3), ReobserveFailure.NO_FOOD, "no food")
 
 
 @pytest.mark.slow
@@ -98,8 +109,8 @@ def test_sim_world_carries_the_plate_from_one_action_to_the_next():
     moved = next(s for s in world.items if s.item.item_id == target.item.item_id).positions_m.mean(axis=0)
     assert abs(moved[0] - before[0]) > 0.003  # pushed along x
     seen = reobserve(world.observe(), target.item.food_class, moved[:2], PLATE, make_predictor(None))
-    assert not isinstance(seen, str), seen
-    assert np.linalg.norm(seen[0].xy - moved[:2]) < 0.01  # the camera sees it where the physics put it
-    assert seen[0].environment == "wall"  # against the rim now
-    world.act(skills.get("scoop").for_food(seen[0], PLATE).plan(seen[0], PLATE))
+    assert seen.found, seen.detail
+    assert np.linalg.norm(seen.item.xy - moved[:2]) < 0.01  # the camera sees it where the physics put it
+    assert seen.item.environment == "wall"  # against the rim now
+    world.act(skills.get("scoop").for_food(seen.item, PLATE).plan(seen.item, PLATE))
     assert world.log[-1].startswith("scoop: recorded")

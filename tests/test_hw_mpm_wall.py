@@ -23,11 +23,12 @@ import skills
 from hw_bridge.hil import prepare, run_once, tip_in_plate
 from hw_bridge.sim.wrench import push_direction, save_wrench_record, series_from_mpm
 from repeat_feeding.cli import main
+from repeat_feeding.quality import QUALITY, Quality
 
 pytestmark = pytest.mark.slow
 
-#: Grid spacing, m: the pipeline's "fast" quality (repeat_feeding.simulate.QUALITY).
-DX_M = 0.006
+#: Grid spacing, m: the pipeline's "fast" quality.
+DX_M = QUALITY[Quality.FAST].dx_m
 #: The food. Banana (VonMises, E 150 kPa, yield 20 kPa) is the stiffest preset of mpm/foods.toml:
 #: with tofu (yield 3 kPa) and rice (granular, weak cohesion) the tines plough through the block
 #: and the force never reached the 3 N end force; spaghetti (E 100 kPa) reached it ~5 mm later,

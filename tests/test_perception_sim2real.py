@@ -87,11 +87,11 @@ def test_a_small_item_beside_a_large_one_is_found_again_in_its_render():
     # fast-quality particles (~5 mm apart) the splats bridge the gap, and the oatmeal, texture
     # smoothed, was taken for a fragment of the avocado (253 px of its 1,278 were left).
     from perception import synthetic
-    from repeat_feeding.simulate import QUALITY, SimItem, render_items
+    from repeat_feeding.simulate import QUALITY, Quality, SimItem, render_items
 
     obs, gt = synthetic.load_plate("plate_02")
-    q = QUALITY["fast"]
-    content = real2sim(obs, perception.segment(obs), plate=gt.plate, dx_m=q["dx"], particles_per_cell=q["particles_per_cell"])
+    q = QUALITY[Quality.FAST]
+    content = real2sim(obs, perception.segment(obs), plate=gt.plate, dx_m=q.dx_m, particles_per_cell=q.particles_per_cell)
     items = [SimItem.from_content(c) for c in content.items]
     sim = render_items(np.concatenate([s.positions_m for s in items]), items, sim2real_camera(obs), gt.plate)
     before = next(it for it in content.food_items if it.food_class == "oatmeal")

@@ -5,12 +5,12 @@ import pytest
 
 import mpm
 import skills
-from repeat_feeding.simulate import QUALITY, SimItem, reach, simulate_candidates, speedup_for, window_plan
+from repeat_feeding.simulate import QUALITY, Quality, SimItem, reach, simulate_candidates, speedup_for, window_plan
 
 
 def rice_item(x: float, y: float = 0.0, food_class: str = "rice"):
     food = skills.FoodItem(food_class, (x, y, 0.0), 0.0, (0.03, 0.03), 0.015, 1.35e-5, "isolated", True)
-    helper = mpm.Scene(lower=(-0.2, -0.2, -0.1), upper=(0.2, 0.2, 0.2), dx=QUALITY["fast"]["dx"])
+    helper = mpm.Scene(lower=(-0.2, -0.2, -0.1), upper=(0.2, 0.2, 0.2), dx=QUALITY[Quality.FAST].dx_m)
     pos, vol = helper.sample_box((x - 0.015, y - 0.015, 0.0005), (x + 0.015, y + 0.015, 0.015), 2.0)
     return food, SimItem(food, pos, np.tile([0.95, 0.95, 0.9], (len(pos), 1)), food_class, vol)
 
@@ -45,14 +45,14 @@ def test_speedup_keeps_tip_speed_and_acceleration_in_bounds(skill):
     plate = skills.Plate(0.11, 0.02)
     food, _ = rice_item(0.0, food_class="banana")
     plan = skills.get(skill).for_food(food, plate).plan(food, plate)
-    q = QUALITY["fast"]
+    q = QUALITY[Quality.FAST]
     s = speedup_for(plan, "fast")
     v_peak, a_peak = _peaks(plan)
-    assert 1.0 <= s <= q["max_speedup"]
-    assert s * v_peak <= q["max_speed_m_s"] * (1 + 1e-9)
-    assert s * s * a_peak <= q["max_accel_m_s2"] * (1 + 1e-9)
+    assert 1.0 <= s <= q.max_speedup
+    assert s * v_peak <= q.max_speed_m_s * (1 + 1e-9)
+    assert s * s * a_peak <= q.max_accel_m_s2 * (1 + 1e-9)
     # one of the three limits is what stops it (it is the largest allowed)
-    assert max(s / q["max_speedup"], s * v_peak / q["max_speed_m_s"], s * s * a_peak / q["max_accel_m_s2"]) > 0.999
+    assert max(s / q.max_speedup, s * v_peak / q.max_speed_m_s, s * s * a_peak / q.max_accel_m_s2) > 0.999
     assert speedup_for(plan, "full") == 1.0
 
 

@@ -8,12 +8,14 @@ from pathlib import Path
 
 from ..cli import UsageError
 from ..decision import PRE_ACQUISITION_ACTIONS
+from ..quality import Quality
 
 
 def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--robot", default="kinova_gen3_7dof", help="embodiment (default kinova_gen3_7dof)")
     p.add_argument("--out", default="out", help="output folder (default ./out)")
-    p.add_argument("--quality", choices=("fast", "full"), default="fast", help="simulation resolution (default fast)")
+    p.add_argument("--quality", choices=[q.value for q in Quality], default=Quality.FAST.value,
+                   help="simulation resolution (default fast)")
     p.add_argument("--arch", choices=("auto", "cpu", "gpu"), default="auto", help="simulator architecture (default auto)")
     p.add_argument("--threshold", type=float, default=0.7, help="direct acquisition at or above this success (0.7)")
     p.add_argument("--candidates", default=",".join(PRE_ACQUISITION_ACTIONS),

@@ -7,6 +7,7 @@ from pathlib import Path
 
 from ..cli import UsageError
 from ..decision import PRE_ACQUISITION_ACTIONS
+from ..quality import Quality
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -21,7 +22,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--plates", default="all", help="'all' (default) or a comma-separated list (plate_01 ... plate_15)")
     p.add_argument("--robot", default="kinova_gen3_7dof", help="embodiment that validates the plans (default %(default)s)")
     p.add_argument("--out", default="out", help="output directory (default %(default)s)")
-    p.add_argument("--quality", choices=("fast", "full"), default="fast",
+    p.add_argument("--quality", choices=[q.value for q in Quality], default=Quality.FAST.value,
                    help="MPM resolution of the simulated candidates (default %(default)s)")
     p.add_argument("--arch", choices=("auto", "cpu", "gpu"), default="auto",
                    help="Taichi backend for MPM: auto tries CUDA, Vulkan, then CPU (default %(default)s)")
