@@ -27,7 +27,7 @@ def on_fork(t_s: np.ndarray, load_n: np.ndarray, min_load_n: float, hold_s: floa
     if not min_load_n > 0:
         raise ConfigError(f"on_fork: min_load_n = {min_load_n} must be > 0 N")
     start = None
-    for ti, fi in zip(t, f):
+    for ti, fi in zip(t, f, strict=True):
         if fi >= min_load_n:
             start = ti if start is None else start
             if ti - start >= hold_s:

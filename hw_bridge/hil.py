@@ -12,8 +12,8 @@ import can
 import numpy as np
 
 from . import ati
-from .ati import AtiIds, nano25_like_calibration
 from .arm.mujoco_arm import MujocoArm
+from .ati import AtiIds, nano25_like_calibration
 from .bridge import BusEndpoint
 from .clock import MonotonicClock, SimClock
 from .errors import ConfigError

@@ -83,7 +83,7 @@ class StopFrame:
                            data=struct.pack("<BB", int(self.cause), self.sender & 0xFF))
 
     @classmethod
-    def decode(cls, msg: can.Message) -> "StopFrame":
+    def decode(cls, msg: can.Message) -> StopFrame:
         cause, sender = struct.unpack("<BB", check_frame(msg, STOP_ID, 2, "bridge", "STOP"))
         try:
             return cls(StopCause(cause), sender)
@@ -104,7 +104,7 @@ class BridgeHeartbeat:
                            data=struct.pack("<HBB", self.counter & 0xFFFF, int(self.state), int(self.cause)))
 
     @classmethod
-    def decode(cls, msg: can.Message) -> "BridgeHeartbeat":
+    def decode(cls, msg: can.Message) -> BridgeHeartbeat:
         c, s, k = struct.unpack("<HBB", check_frame(msg, BRIDGE_HEARTBEAT_ID, 4, "bridge", "heartbeat"))
         try:
             return cls(c, BridgeState(s), StopCause(k))

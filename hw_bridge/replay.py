@@ -84,7 +84,7 @@ class _FrameClock:
         return self.t
 
 
-def _reconstruct_ft(can_path: Path, header: dict, tare_path: Path, rep: "ReplayReport"):
+def _reconstruct_ft(can_path: Path, header: dict, tare_path: Path, rep: ReplayReport):
     """Feed the logged F/T frames (requests sent, replies received) through the bridge's own F/T
     client with the recorded calibration and tare. Returns ({seq: |F| N}, first error) or None
     for a log without calibration or tare."""

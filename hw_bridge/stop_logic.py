@@ -105,7 +105,7 @@ class CycleInputs:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict) -> "CycleInputs":
+    def from_dict(cls, d: dict) -> CycleInputs:
         """The inputs of a :meth:`to_dict` record.
 
         Raises:
@@ -232,7 +232,7 @@ class StopMonitor:
             return StopCause.FT_STUCK, f"{self._same} consecutive F/T readings with identical raw gauges"
         if x.force_n > x.limit_force_n:
             return StopCause.FORCE_LIMIT, f"|F| = {x.force_n:.2f} N above the phase limit {x.limit_force_n:.2f} N"
-        for i, (age, err, st) in enumerate(zip(x.hb_age_s, x.axis_error, x.axis_state)):
+        for i, (age, err, st) in enumerate(zip(x.hb_age_s, x.axis_error, x.axis_state, strict=True)):
             if age > c.heartbeat_timeout_s:
                 return StopCause.UTENSIL_HEARTBEAT, (f"utensil axis {i} heartbeat {'never seen' if math.isinf(age) else f'{age * 1e3:.0f} ms old'} "
                                                      f"(limit {c.heartbeat_timeout_s * 1e3:.0f} ms)")

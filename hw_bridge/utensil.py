@@ -85,7 +85,7 @@ class UtensilClient:
         t_end = self.clock.now() + timeout_s
         while self.clock.now() < t_end:
             s = self.status()
-            if all(st == AxisState.CLOSED_LOOP_CONTROL and a < math.inf for st, a in zip(s.axis_state, s.hb_age_s)):
+            if all(st == AxisState.CLOSED_LOOP_CONTROL and a < math.inf for st, a in zip(s.axis_state, s.hb_age_s, strict=True)):
                 return
             self.set_position(hold_rad, np.zeros(2))
             self.clock.sleep_until(self.clock.now() + 0.005)

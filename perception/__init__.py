@@ -43,10 +43,11 @@ from .observation import (
     look_at_pose,
     save_depth_png,
 )
-from .segment import Instance, PlateEstimate, SegmentConfig, detect_plate, segment
+
 # The functions take the names of their modules (the contract: perception.real2sim(...),
 # perception.segment(...)); reach module contents with `from perception.real2sim import ...`.
 from .real2sim import ItemContent, QualityFlags, Real2SimConfig, SceneContent, real2sim
+from .segment import Instance, PlateEstimate, SegmentConfig, detect_plate, segment
 from .sim2real import SceneState, sim2real, sim2real_camera
 
 _LAZY = {

@@ -78,7 +78,7 @@ class Prototypes:
         return self.labels[k], float(w[k] / w.sum()), d
 
     @classmethod
-    def from_samples(cls, samples) -> "Prototypes":
+    def from_samples(cls, samples) -> Prototypes:
         """Prototypes from labelled examples: an iterable of (rgb (H, W, 3) uint8, mask (H, W) bool, label)."""
         acc: dict[str, list[np.ndarray]] = {}
         for rgb, mask, label in samples:

@@ -172,7 +172,7 @@ class Observation:
         """(H, W, 3) plate-frame ray directions (unit optical-axis component)."""
         return self.rays_camera() @ self.camera_pose[:3, :3].T
 
-    def with_depth(self, depth: np.ndarray) -> "Observation":
+    def with_depth(self, depth: np.ndarray) -> Observation:
         """The same frame with another depth map (m)."""
         return Observation(self.rgb, depth, self.K, self.camera_pose, self.particle_spacing_m)
 

@@ -308,7 +308,7 @@ def _absorb_patches(instances: list[Instance]) -> list[Instance]:
         if best is not None and (share >= PATCH_RING_SHARE or (share > 0 and int(masks[k].sum()) < SPLIT_MIN_PX)):
             masks[best] |= masks[k]
             alive[k] = False
-    return [Instance(m, i.label, i.confidence, i.source) for m, i, a in zip(masks, items, alive) if a]
+    return [Instance(m, i.label, i.confidence, i.source) for m, i, a in zip(masks, items, alive, strict=True) if a]
 
 
 #: A colour class must hold this share of a component (and SPLIT_MIN_PX pixels) to split it.

@@ -124,7 +124,7 @@ def _grow(rng: np.random.Generator, foods: list[str], areas_m2: list[float]) -> 
     if len(seeds) < n:
         return None
     dists = []
-    for food, s in zip(foods, seeds):
+    for food, s in zip(foods, seeds, strict=True):
         th = rng.uniform(0, math.pi)
         aspect = 1.0 if food == "banana" else rng.uniform(1.0, 1.5) if food in BLOCK_FOODS else rng.uniform(1.0, 1.3)
         if food == "avocado":
@@ -141,7 +141,7 @@ def _grow(rng: np.random.Generator, foods: list[str], areas_m2: list[float]) -> 
     half_gap_cells = GAP_M / 2 / GRID.cell_m
     fps: list[np.ndarray] = []
     for _ in range(30):
-        score = np.stack([d / r for d, r in zip(dists, radii)])
+        score = np.stack([d / r for d, r in zip(dists, radii, strict=True)])
         owner = np.argmin(score, axis=0)
         claimed = inside & (np.min(score, axis=0) <= 1.0)
         fps = []
@@ -213,7 +213,7 @@ def _generate(level: str, seed: int):
             continue
         heights = []
         ok = True
-        for food, fp, s in zip(foods, fps, small):
+        for food, fp, s in zip(foods, fps, small, strict=True):
             lo, hi = _RANGES_H[food]
             h = _heights(food, fp, rng.uniform(lo, hi), rng)
             vol = float(h.sum()) * GRID.cell_m**2
@@ -242,7 +242,7 @@ def _particles(foods, fps, heights, rng):
 
     X, Y = GRID.centers()
     out = []
-    for food, fp, h in zip(foods, fps, heights):
+    for food, fp, h in zip(foods, fps, heights, strict=True):
         rows, cols = np.nonzero(fp)
         r0, r1, c0, c1 = rows.min(), rows.max() + 1, cols.min(), cols.max() + 1
         sub = (slice(r0, r1), slice(c0, c1))
@@ -255,7 +255,7 @@ def _particles(foods, fps, heights, rng):
         ctop = col[f]
         edge = f & ~cv2.erode(f.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
         walls, cwalls = [], []
-        for x, y, z, c in zip(X[sub][edge], Y[sub][edge], h[sub][edge], col[edge]):
+        for x, y, z, c in zip(X[sub][edge], Y[sub][edge], h[sub][edge], col[edge], strict=True):
             zs = np.arange(0.5e-3, z, 0.8e-3)
             walls.append(np.stack([np.full_like(zs, x), np.full_like(zs, y), zs], -1))
             cwalls.append(np.repeat(c[None] * 0.85, len(zs), 0))
@@ -335,7 +335,7 @@ def make_plate(level: str, seed: int, width: int = D435_SIZE[0], height: int = D
     scene = mpm.Scene(lower=(-0.14, -0.14, -0.02), upper=(0.14, 0.14, 0.08), dx=0.004, seed=int(seed))
     scene.add_plate(PLATE, center=(0.0, 0.0, 0.0), rim_width_m=RIM_WIDTH_M, thickness_m=PLATE_THICKNESS_M)
     bodies = []
-    for food, (pts, col), h in zip(foods, parts, heights):
+    for food, (pts, col), h in zip(foods, parts, heights, strict=True):
         vol = float(h.sum()) * GRID.cell_m**2 / len(pts)
         bodies.append(scene.add_particles(mpm.foods.get(food).material, pts, vol, col, name=food))
     # splat radius: 1.0 mm = 1.4 px at 0.43 m, so each splat covers its 3 x 3 pixel
@@ -377,7 +377,7 @@ def make_plate(level: str, seed: int, width: int = D435_SIZE[0], height: int = D
 
     items = []
     m = classifiers.ENVIRONMENT_MARGIN_M
-    for k, (food, fp, h, c) in enumerate(zip(foods, fps, heights, cl)):
+    for k, (food, fp, h, c) in enumerate(zip(foods, fps, heights, cl, strict=True)):
         rows, cols = np.nonzero(fp)
         xy = GRID.cell_xy(rows, cols)
         rect = min_area_rect(xy, GRID.cell_m)

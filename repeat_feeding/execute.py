@@ -54,7 +54,7 @@ class ItemExecution:
     reobserved: list[float] = field(default_factory=list)
     acquisition: str | None = None
     acquisition_plan: SkillPlan | None = None
-    report: object | None = None
+    report: robots.ValidationReport | None = None
     notes: list[str] = field(default_factory=list)
 
     def to_dict(self) -> dict:
@@ -94,32 +94,51 @@ def execute_plate(result: PlateResult, world: World, predictor=None) -> list[Ite
         item, success = r.item, d.direct
         if pre:
             skill = pre[0].skill
-            plan = r.plans[plan_key(skill, None)]
-            expected = r.outcome_items.get(skill, r.item).xy
-            state = {"item": None}
-
-            def run_and_look() -> np.ndarray:
-                world.act(plan)
-                ex.executed.append(skill)
-                seen = reobserve(world.observe(), r.item.food_class, expected, plate, predictor)
-                if not seen.found:
-                    ex.notes.append(f"after {skill}: {seen.detail}")
-                    state["item"] = None
-                    ex.reobserved.append(0.0)
-                    return np.zeros(len(ACQUISITION_ACTIONS))
-                state["item"] = seen.item
-                ex.reobserved.append(float(np.max(seen.success)))
-                return seen.success
-
-            first = run_and_look()
-            d, success, runs = after_execution(d, first, lambda _skill: run_and_look())
+            look = _RunAndLook(world, skill, r.plans[plan_key(skill, None)], ex, r.item.food_class,
+                               r.outcome_items.get(skill, r.item).xy, plate, predictor)
+            first = look()
+            d, success, runs = after_execution(d, first, look.again)
             ex.notes.extend(n for n in d.notes if n not in r.decision.notes)
-            if state["item"] is None:
+            if look.item is None:
                 ex.notes.append("the item was lost: no acquisition")
                 continue
-            item = state["item"]
+            item = look.item
         _acquire(ex, item, np.asarray(success, float), plate, robot, world)
     return out
+
+
+@dataclass(eq=False)
+class _RunAndLook:
+    """Run one item's pre-acquisition plan in ``world``, re-observe the item and predict its
+    success; ``item`` is the item as last seen (None: lost)."""
+
+    world: World
+    skill: str
+    plan: SkillPlan
+    ex: ItemExecution
+    food_class: str
+    expected_xy: np.ndarray
+    plate: Plate
+    predictor: object
+    item: FoodItem | None = None
+
+    def __call__(self) -> np.ndarray:
+        skill = self.skill
+        self.world.act(self.plan)
+        self.ex.executed.append(skill)
+        seen = reobserve(self.world.observe(), self.food_class, self.expected_xy, self.plate, self.predictor)
+        if seen.item is None or seen.success is None:  # not found (a Reobservation has both or neither)
+            self.ex.notes.append(f"after {skill}: {seen.detail}")
+            self.item = None
+            self.ex.reobserved.append(0.0)
+            return np.zeros(len(ACQUISITION_ACTIONS))
+        self.item = seen.item
+        self.ex.reobserved.append(float(np.max(seen.success)))
+        return seen.success
+
+    def again(self, _skill: str) -> np.ndarray:
+        """after_execution's execute_again: the same plan once more."""
+        return self()
 
 
 def _acquire(ex: ItemExecution, item: FoodItem, success: np.ndarray, plate: Plate, robot, world: World) -> None:
@@ -170,7 +189,9 @@ class SimWorld:
                                    self.config.mpm_arch, self.config.seed)
         if o.error is not None:
             raise RuntimeError(f"{plan.skill} could not be simulated: {o.error}")
-        self.items = [replace(s, positions_m=o.positions_m[sl]) for s, sl in zip(self.items, o.item_slices)]
+        if o.positions_m is None:
+            raise RuntimeError(f"{plan.skill}: the simulation returned no particle positions")
+        self.items = [replace(s, positions_m=o.positions_m[sl]) for s, sl in zip(self.items, o.item_slices, strict=True)]
         self.log.append(f"{plan.skill}: simulated")
 
     def observe(self):

@@ -10,9 +10,9 @@ from __future__ import annotations
 import enum
 import os
 import time
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
@@ -76,7 +76,7 @@ class ItemResult:
     item: FoodItem
     decision: Decision
     plans: dict[str, SkillPlan] = field(default_factory=dict)
-    reports: dict[str, "robots.ValidationReport"] = field(default_factory=dict)
+    reports: dict[str, robots.ValidationReport] = field(default_factory=dict)
     outcomes: dict[str, SimOutcome] = field(default_factory=dict)
     outcome_items: dict[str, FoodItem] = field(default_factory=dict)
 
@@ -110,14 +110,14 @@ class PlateResult:
                 })
             out_items.append({
                 "item": r.item.to_dict(),
-                "predicted_success_before": dict(zip(ACQUISITION_ACTIONS, map(float, d.direct))),
+                "predicted_success_before": dict(zip(ACQUISITION_ACTIONS, map(float, d.direct), strict=True)),
                 "best_before": d.success_before,
                 "best_after": d.success_after,
                 "simulated": d.simulated,
                 "steps": steps,
                 "candidates": [{
                     "action": c.action,
-                    "predicted_success": None if c.success is None else dict(zip(ACQUISITION_ACTIONS, map(float, c.success))),
+                    "predicted_success": None if c.success is None else dict(zip(ACQUISITION_ACTIONS, map(float, c.success), strict=True)),
                     "best": None if c.success is None else c.best,
                     "sim_time_s": c.sim_time_s, "error": c.error} for c in d.candidates],
                 "dropped": [{"skill": s, "reason": why} for s, why in d.dropped],
@@ -325,7 +325,7 @@ def _simulate_item(observation, content, index: int, actions, plate: Plate, conf
     # OpenCV and numpy release the GIL: the outcomes are re-segmented side by side.
     with ThreadPoolExecutor(max_workers=max(1, min(len(outcomes), os.cpu_count() or 1))) as pool:
         seen_all = list(pool.map(look, outcomes))
-    for o, seen in zip(outcomes, seen_all):
+    for o, seen in zip(outcomes, seen_all, strict=True):
         res.outcomes[o.action] = o
         if not seen.found:
             cands.append(Candidate(o.action, None, o.sim_time_s, seen.detail))

@@ -18,7 +18,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 import mpm
-from skills import FoodItem, Plate, SkillPlan, Phase
+from skills import FoodItem, Plate, SkillPlan
 
 # QUALITY and QualitySettings are re-exported: callers and tests take them from here.
 from .quality import QUALITY, Quality, QualitySettings  # noqa: F401
@@ -38,7 +38,7 @@ class SimItem:
     particle_volume_m3: float | None = None
 
     @classmethod
-    def from_content(cls, c) -> "SimItem":
+    def from_content(cls, c) -> SimItem:
         """From a perception.real2sim ItemContent reconstructed with particles."""
         return cls(c.item, c.positions_m, c.colors, c.preset, c.particle_volume_m3)
 
@@ -248,7 +248,7 @@ def _at_a_cut_edge(scene, x: np.ndarray, plate: Plate, quality: Quality | str) -
     return bool(np.any(near_lo | near_hi))
 
 
-def simulate_candidates(items: list[SimItem], plate: Plate, plans: dict[str, SkillPlan], camera: "mpm.Camera",
+def simulate_candidates(items: list[SimItem], plate: Plate, plans: dict[str, SkillPlan], camera: mpm.Camera,
                         quality: Quality | str = Quality.FAST, arch: str = "auto", seed: int = 0) -> list[SimOutcome]:
     """Run the candidate plans from the same start state, batched, and render each outcome once.
 
@@ -272,7 +272,7 @@ def simulate_candidates(items: list[SimItem], plate: Plate, plans: dict[str, Ski
 
 def _slices(items: list[SimItem]) -> tuple[slice, ...]:
     ends = np.cumsum([0] + [len(s.positions_m) for s in items])
-    return tuple(slice(int(a), int(b)) for a, b in zip(ends[:-1], ends[1:]))
+    return tuple(slice(int(a), int(b)) for a, b in zip(ends[:-1], ends[1:], strict=True))
 
 
 def render_items(positions_m: np.ndarray, items: list[SimItem], camera, plate: Plate):
@@ -339,7 +339,7 @@ def _simulate_batch(items, sel, plate, windowed, camera, quality, arch, seed) ->
                                   error="food reached the edge of the simulated part of the plate"))
             continue
         pos = [s.positions_m for s in items]
-        for j, b in zip(sel, bodies):
+        for j, b in zip(sel, bodies, strict=True):
             pos[j] = moved[b.slice]
         pos = np.concatenate(pos)
         o = render_items(pos, items, camera, plate)

@@ -18,9 +18,8 @@ PAPER_ROBOTS = ("franka_panda", "kinova_gen3_7dof", "kinova_gen3_6dof")
 
 
 def run() -> dict:
-    import skills
-
     import robots
+    import skills
     from robots.validation_cases import food_at, plan_skill
 
     bots = [robots.load(n) for n in PAPER_ROBOTS]

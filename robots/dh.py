@@ -28,6 +28,6 @@ def dh_fk(table: DHTable, q: np.ndarray) -> Transform:
         raise ValueError(f"q must have {len(table.rows)} values, got {q.shape}")
     f = _standard if table.convention == "standard" else _modified
     T = table.base.matrix()
-    for (off, d, a, alpha), qi in zip(table.rows, q):
+    for (off, d, a, alpha), qi in zip(table.rows, q, strict=True):
         T = T @ f(qi + off, d, a, alpha)
     return Transform.from_matrix(T @ table.tool.matrix())

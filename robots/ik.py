@@ -65,7 +65,7 @@ class TipIK:
         self.posture_task.set_target(robot.qpos(robot.home))
         ut_dofs = [int(robot.dof_idx[i]) for i in range(robot.n_arm, len(robot.joints))]
         self.freeze = mink.DofFreezingTask(m, dof_indices=ut_dofs)
-        velocities = {j: float(v) for j, v in zip(robot.joints, robot.limits.velocity)}
+        velocities = {j: float(v) for j, v in zip(robot.joints, robot.limits.velocity, strict=True)}
         self.limits: list = [mink.ConfigurationLimit(m), mink.VelocityLimit(m, velocities)]
         if collision:
             # Geom ids, not names: models converted from URDF leave their link geoms

@@ -196,7 +196,7 @@ def build_model(cfg: RobotConfig) -> mujoco.MjModel:
     spec = build_spec(cfg)
     model = spec.compile()
     qpos = np.zeros(model.nq)
-    for name, v in zip(cfg.arm_joints, cfg.home):
+    for name, v in zip(cfg.arm_joints, cfg.home, strict=True):
         qpos[model.jnt_qposadr[model.joint(name).id]] = v
     spec.add_key(name="home", qpos=qpos)
     return spec.compile()

@@ -1,7 +1,6 @@
 """The ``Robot`` type: one embodiment's config plus its compiled MuJoCo model."""
 from __future__ import annotations
 
-from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 

@@ -29,25 +29,25 @@ class Transform:
     p: np.ndarray
 
     @staticmethod
-    def identity() -> "Transform":
+    def identity() -> Transform:
         return Transform(np.eye(3), np.zeros(3))
 
     @staticmethod
-    def from_xyz_rpy(xyz, rpy) -> "Transform":
+    def from_xyz_rpy(xyz, rpy) -> Transform:
         return Transform(rot_rpy(rpy), np.asarray(xyz, dtype=float))
 
     @staticmethod
-    def from_pos_quat(pos, quat) -> "Transform":
+    def from_pos_quat(pos, quat) -> Transform:
         return Transform(matrix_from_quat(quat), np.asarray(pos, dtype=float))
 
     @staticmethod
-    def from_matrix(T: np.ndarray) -> "Transform":
+    def from_matrix(T: np.ndarray) -> Transform:
         return Transform(np.asarray(T)[:3, :3].copy(), np.asarray(T)[:3, 3].copy())
 
-    def __matmul__(self, other: "Transform") -> "Transform":
+    def __matmul__(self, other: Transform) -> Transform:
         return Transform(self.R @ other.R, self.R @ other.p + self.p)
 
-    def inverse(self) -> "Transform":
+    def inverse(self) -> Transform:
         return Transform(self.R.T, -self.R.T @ self.p)
 
     def apply(self, pts: np.ndarray) -> np.ndarray:

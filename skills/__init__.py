@@ -2,11 +2,11 @@
 
 Pure geometry on numpy: this package imports no simulator, robot or device.
 """
+from .acquisition import Scoop, Skewer, Twirl
+from .base import Skill, SkillKind
 from .errors import ParameterError, PlanFormatError, SkillError, UnknownSkillError
 from .food import ENVIRONMENTS, FOOD_CLASSES, FoodItem, Plate
 from .plan import PLAN_SCHEMA_VERSION, Phase, PlanSample, SkillPlan
-from .base import Skill, SkillKind
-from .acquisition import Scoop, Skewer, Twirl
 from .pre_acquisition import Cut, Flip, Push, PushNegX, PushNegY, PushPosX, PushPosY
 from .registry import ACQUISITION, PRE_ACQUISITION, available, get
 

@@ -81,7 +81,7 @@ class Skill(ABC):
 
     @classmethod
     @abstractmethod
-    def for_food(cls, food: FoodItem, plate: Plate) -> "Skill":
+    def for_food(cls, food: FoodItem, plate: Plate) -> Skill:
         """Parameters derived from the food item, so that no hand-tuning is needed."""
 
     def params(self) -> dict:

@@ -10,7 +10,7 @@ any embodiment.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
@@ -93,7 +93,7 @@ class Plate:
         p = np.asarray(xy_m, dtype=float)
         return self.radius_m - np.linalg.norm(p[..., :2], axis=-1)
 
-    def with_pose(self, center_m: tuple[float, float, float], yaw_rad: float = 0.0) -> "Plate":
+    def with_pose(self, center_m: tuple[float, float, float], yaw_rad: float = 0.0) -> Plate:
         """The same plate placed elsewhere in the base frame."""
         return Plate(self.radius_m, self.rim_height_m, tuple(center_m), yaw_rad)  # type: ignore[arg-type]
 
@@ -106,7 +106,7 @@ class Plate:
         }
 
     @classmethod
-    def from_dict(cls, d: dict) -> "Plate":
+    def from_dict(cls, d: dict) -> Plate:
         return cls(float(d["radius_m"]), float(d["rim_height_m"]), tuple(d["center_m"]), float(d["yaw_rad"]))
 
 
@@ -197,7 +197,7 @@ class FoodItem:
         }
 
     @classmethod
-    def from_dict(cls, d: dict) -> "FoodItem":
+    def from_dict(cls, d: dict) -> FoodItem:
         return cls(
             food_class=d["food_class"],
             centroid_m=tuple(d["centroid_m"]),

@@ -136,9 +136,11 @@ TINE_LENGTH_M = 0.0338
 _HEAD_CORNERS = np.array([[sx * 0.0095, sy * 0.0015, -0.033 + sz * 0.003]
                           for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
 _TINE_ENDS = np.array([[sx * TINE_ROW_HALF_SPAN_M, 0.0, -s] for sx in (-1, 1) for s in (0.0012, TINE_LENGTH_M)])
+_Z_UP = np.array([0.0, 0.0, 1.0])
+_Z_UP.flags.writeable = False  # a shared default argument
 
 
-def fork_lowest_offset(quat: np.ndarray, up: np.ndarray = np.array([0.0, 0.0, 1.0])) -> float:
+def fork_lowest_offset(quat: np.ndarray, up: np.ndarray = _Z_UP) -> float:
     """Height of the fork head's lowest point relative to the tip, m (<= 0), for a tip
     orientation ``quat`` in a z-up frame. A tip at height h puts the fork's lowest point at
     h + fork_lowest_offset(quat)."""

@@ -96,8 +96,8 @@ def test_a_reobservation_is_found_or_lost_never_both():
 def test_sim_world_carries_the_plate_from_one_action_to_the_next():
     """SimWorld: a push moves the reconstructed item in MPM, and the next observation shows it."""
     import perception
-    from repeat_feeding.pipeline import reobserve
     from perception.spanet_soft import make_predictor
+    from repeat_feeding.pipeline import reobserve
 
     obs, _ = perception.synthetic.load_plate("plate_02")
     res = PlateResult(LoopConfig(arch="cpu"), "prior", PLATE, [], {})

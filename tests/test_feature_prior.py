@@ -21,7 +21,7 @@ def prior() -> FeaturePrior:
 
 def _rates(prior, food, env="isolated", bite=True, resting="flat"):
     r = prior.predict([FoodItem(food, (0.0, 0.0), environment=env, bite_sized=bite, resting=resting)])[0]
-    return dict(zip(ACTIONS, r))
+    return dict(zip(ACTIONS, r, strict=True))
 
 
 def test_table_is_complete_and_documented():

@@ -3,7 +3,8 @@ import can
 import numpy as np
 import pytest
 
-from hw_bridge import ati, odrive as od
+from hw_bridge import ati
+from hw_bridge import odrive as od
 from hw_bridge.ati import AtiIds, Calibration, nano25_like_calibration
 from hw_bridge.errors import ConfigError, FrameError
 from hw_bridge.frames import check_frame

@@ -41,7 +41,7 @@ def _camera():
 
 
 def _lattice(lo, hi) -> np.ndarray:
-    axes = [np.arange(a + SPACING_M / 2, b, SPACING_M) for a, b in zip(lo, hi)]
+    axes = [np.arange(a + SPACING_M / 2, b, SPACING_M) for a, b in zip(lo, hi, strict=True)]
     return np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
 
 

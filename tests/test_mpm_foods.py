@@ -35,7 +35,7 @@ def test_particle_budget_scales_every_density_by_one_factor():
     dx = 0.004
     keep = foods.fit_budget(f, vols, dx, 10**7)
     assert keep == (f[0].particles_per_cell, f[1].particles_per_cell)
-    want = sum(p.particles_per_cell * v / dx**3 for p, v in zip(f, vols))
+    want = sum(p.particles_per_cell * v / dx**3 for p, v in zip(f, vols, strict=True))
     cut = foods.fit_budget(f, vols, dx, int(want / 2))
     assert cut == pytest.approx((f[0].particles_per_cell / 2, f[1].particles_per_cell / 2), rel=1e-3)
     assert foods.fit_budget(f, vols, dx, 1) == (1.0, 1.0)

@@ -14,7 +14,7 @@ from perception.synthetic import Box, analytic_plate
 
 def one(boxes, **kw):
     obs, masks = analytic_plate(boxes, 640, 480)
-    inst = [Instance(m, b.food) for m, b in zip(masks, boxes)]
+    inst = [Instance(m, b.food) for m, b in zip(masks, boxes, strict=True)]
     return obs, inst, real2sim(obs, inst, **kw)
 
 

@@ -16,7 +16,7 @@ def test_fixed_plate_instances_match_ground_truth():
     obs, gt = synthetic.load_plate("plate_07")
     inst = segment(obs)
     assert all(isinstance(i.mask, np.ndarray) and i.mask.dtype == bool and i.mask.shape == (480, 640) for i in inst)
-    for item, m in zip(gt.items, gt.masks):
+    for item, m in zip(gt.items, gt.masks, strict=True):
         best = max(inst, key=lambda i: iou(i.mask, m))
         assert best.label == item.food_class
         assert iou(best.mask, m) >= 0.9

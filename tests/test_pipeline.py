@@ -105,9 +105,9 @@ def test_a_neighbour_moved_onto_the_target_is_not_taken_for_it(monkeypatch):
         moved[j] = moved[j] - moved[j].mean(0) + np.r_[target[:2], moved[j].mean(0)[2]]  # onto the target's place
         moved[k] = moved[k][:0]  # the target is gone
         pos = np.concatenate(moved)
-        col = np.concatenate([s.colors[: len(m)] for s, m in zip(items, moved)])
+        col = np.concatenate([s.colors[: len(m)] for s, m in zip(items, moved, strict=True)])
         ends = np.cumsum([0] + [len(m) for m in moved])
-        slices = tuple(slice(int(a), int(b)) for a, b in zip(ends[:-1], ends[1:]))
+        slices = tuple(slice(int(a), int(b)) for a, b in zip(ends[:-1], ends[1:], strict=True))
         o = sim2real(SceneState(pos, col, float(items[0].particle_volume_m3), plate), camera)
         # the target's slice is empty: point the loop at where it was through a one-particle stand-in
         pos = np.concatenate([pos, np.array([[target[0], target[1], 0.0]])])

@@ -1,5 +1,4 @@
 """Embodiment porting by config only: the UR5 (not used by the paper) needs no code."""
-import shutil
 from pathlib import Path
 
 import numpy as np

@@ -99,8 +99,11 @@ class MujocoArm:
                     self._qd[:] = 0.0
         return []
 
-    def tip_position(self, q_utensil: np.ndarray = np.zeros(2), site: str = "fork_tip") -> np.ndarray:
-        """(3,) position of a site in the base frame for the current arm state and utensil joints."""
+    def tip_position(self, q_utensil: np.ndarray | None = None, site: str = "fork_tip") -> np.ndarray:
+        """(3,) position of a site in the base frame for the current arm state and utensil joints
+        (default: both utensil joints at 0)."""
+        if q_utensil is None:
+            q_utensil = np.zeros(2)
         with self._lock:
             q = np.concatenate([self._q, q_utensil])
         self.data.qpos[:] = self.robot.qpos(q)

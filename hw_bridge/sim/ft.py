@@ -8,7 +8,7 @@ never silently reads a sensor it lost track of.
 """
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import can
 import numpy as np

@@ -19,7 +19,7 @@
 from __future__ import annotations
 
 import io
-from typing import Callable
+from collections.abc import Callable
 
 import mujoco
 import numpy as np
@@ -27,6 +27,9 @@ import numpy as np
 from skills.files import write_atomic
 
 from ..errors import ConfigError
+
+_PLUS_X = np.array([1.0, 0.0])
+_PLUS_X.flags.writeable = False  # a shared default argument
 
 
 def push_direction(plan) -> np.ndarray:
@@ -53,7 +56,7 @@ class MujocoContactWrench:
     """
 
     def __init__(self, robot, q_full: Callable[[], np.ndarray], wall_at_m: float | None = None,
-                 direction: np.ndarray = np.array([1.0, 0.0]), wall_height_m: float = 0.02,
+                 direction: np.ndarray = _PLUS_X, wall_height_m: float = 0.02,
                  stiffness_n_m: float = 1000.0):
         from robots.model import ENV_BITS, build_spec
 

@@ -10,8 +10,8 @@ per food category with food-property prompts) and checks what comes back. Use it
 """
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -45,7 +45,7 @@ class ControlNetRenderer:
         self.template = template
 
     @classmethod
-    def from_path(cls, path: str | Path, loader: Callable[[Path], object] | None = None, **kw) -> "ControlNetRenderer":
+    def from_path(cls, path: str | Path, loader: Callable[[Path], object] | None = None, **kw) -> ControlNetRenderer:
         """Load from a local folder with ``loader(path)`` (default: diffusers ControlNet, offline)."""
         return cls((loader or load_controlnet)(require_path(path, "ControlNet")), **kw)
 

@@ -12,8 +12,8 @@ food pixels rejected as outliers, turns the prediction into metres.
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
@@ -109,7 +109,7 @@ class MonocularDepth:
         self.model, self.output, self.plate = model, output, plate or Plate()
 
     @classmethod
-    def from_path(cls, path: str | Path, loader: Callable[[Path], object] | None = None, **kw) -> "MonocularDepth":
+    def from_path(cls, path: str | Path, loader: Callable[[Path], object] | None = None, **kw) -> MonocularDepth:
         """Load the model from a local folder with ``loader(path)`` (default: DepthAnything via transformers)."""
         return cls((loader or load_depth_anything)(require_path(path, "DepthAnything")), **kw)
 

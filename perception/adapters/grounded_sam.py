@@ -10,8 +10,8 @@ are mapped back to their class, filtered by score and de-duplicated by mask over
 """
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -57,7 +57,7 @@ class OpenVocabSegmenter:
         self.max_overlap = float(max_overlap)
 
     @classmethod
-    def from_path(cls, path: str | Path, prompts=None, loader: Callable[[Path], object] | None = None, **kw) -> "OpenVocabSegmenter":
+    def from_path(cls, path: str | Path, prompts=None, loader: Callable[[Path], object] | None = None, **kw) -> OpenVocabSegmenter:
         """Load the model from a local path with ``loader(path)`` (default: Grounded-SAM)."""
         p = require_path(path, "Grounded-SAM")
         return cls((loader or load_grounded_sam)(p), prompts, **kw)
@@ -107,7 +107,7 @@ def load_grounded_sam(path: Path):
                                                 box_threshold=0.3, text_threshold=0.25)
             sam.set_image(rgb)
             out = []
-            for box, score, phrase in zip(boxes, logits, phrases):
+            for box, score, phrase in zip(boxes, logits, phrases, strict=True):
                 cx, cy, bw, bh = (box * torch.tensor([w, h, w, h])).tolist()
                 xyxy = np.array([cx - bw / 2, cy - bh / 2, cx + bw / 2, cy + bh / 2])
                 masks, _, _ = sam.predict(box=xyxy, multimask_output=False)

@@ -42,7 +42,7 @@ class SpanetPredictor:
         self.source = source
 
     @classmethod
-    def from_checkpoint(cls, path: str | Path, **load_kwargs) -> "SpanetPredictor":
+    def from_checkpoint(cls, path: str | Path, **load_kwargs) -> SpanetPredictor:
         """Load with :func:`load_checkpoint` (which refuses mismatching metadata)."""
         model, meta = load_checkpoint(path, **load_kwargs)
         return cls(model, meta, source=str(path))

@@ -50,7 +50,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import robots
     import skills
-
     from hw_bridge.errors import ConfigError
     from hw_bridge.faults import parse_faults
     from hw_bridge.hil import default_wall_at_m, prepare, run_once

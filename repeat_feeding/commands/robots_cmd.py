@@ -4,8 +4,6 @@ from __future__ import annotations
 import argparse
 import json
 
-import numpy as np
-
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("robots", help="list the robot embodiments (configs in robots/configs)",
