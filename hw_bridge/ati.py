@@ -15,7 +15,7 @@ rows 0-2 and the torque counts for rows 3-5 (:class:`Calibration`).
 from __future__ import annotations
 
 import struct
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import can
 import numpy as np
@@ -131,6 +131,7 @@ class Calibration:
     matrix: np.ndarray
     counts_per_force: float
     counts_per_torque: float
+    _inverse: np.ndarray = field(init=False, repr=False)  # C^-1, set in __post_init__
 
     def __post_init__(self) -> None:
         m = np.array(self.matrix, dtype=float)

@@ -81,7 +81,7 @@ class PlanExecutor:
         self._offset = np.zeros(trajectory.q.shape[1])
         self._offset_version = 0
         self._t0, self._K = float(trajectory.t[0]), len(trajectory.t)
-        self._cache = None
+        self._cache: tuple[tuple[float, int], JointSetpoint] | None = None  # ((tau, offset version), setpoint)
         q0 = trajectory.q[0]
         self.last = JointSetpoint(q0.copy(), np.zeros_like(q0), np.zeros_like(q0))
         self.t_end = phases[-1].t_end_s

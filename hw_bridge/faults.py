@@ -86,7 +86,7 @@ class FaultyBus(can.BusABC):
         self._one_shot_done = False
         self._reorder_hold: can.Message | None = None
         self.channel_info = f"faulty({getattr(inner, 'channel_info', '')})"
-        super().__init__(channel=None, **kwargs)
+        super().__init__(channel=self.channel_info, **kwargs)  # BusABC keeps no channel: a name only
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         self.inner.send(msg, timeout)
@@ -99,14 +99,15 @@ class FaultyBus(can.BusABC):
         return op if op in (OP_READ_SG, OP_READ_SG_2) and len(msg.data) > 0 else None
 
     def _transform(self, msg: can.Message) -> list[can.Message]:
-        if not self._active():
+        fault = self.fault
+        if fault is None or not self._active():
             return [msg]
-        f = self.fault.name
+        f = fault.name
         op = self._is_ft_reply(msg)
         if f == "drop":
             return [] if op is not None else [msg]
         if f == "delay":
-            heapq.heappush(self._held, (self.clock.now() + self.fault.delay_s, next(self._seq), msg))
+            heapq.heappush(self._held, (self.clock.now() + fault.delay_s, next(self._seq), msg))
             return []
         if op is None or self._one_shot_done:
             return [msg]

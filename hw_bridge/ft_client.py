@@ -9,6 +9,7 @@ thread through :meth:`on_message`; readers take :attr:`latest`.
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import can
@@ -45,7 +46,7 @@ class FtReading:
 
 class FtClient:
     """Args:
-        bus: the bridge's bus (for requests).
+        bus: the bridge's bus (for requests); may be None when ``send`` is given.
         calibration: the sensor's calibration.
         clock: the bridge clock.
         ids: the board's ids.
@@ -53,12 +54,17 @@ class FtClient:
             default equals the monitor's staleness limit: by the time a request is given up, the
             stream has stopped on a stale F/T anyway, so a reply delayed by a stalled thread is
             not misread as the answer to the next request.
+        send: callable(msg) that sends a request (default: ``bus.send``).
     """
 
-    def __init__(self, bus: can.BusABC, calibration: Calibration, clock: Clock, ids: AtiIds = AtiIds(),
-                 response_timeout_s: float = 0.02, send=None):
+    def __init__(self, bus: can.BusABC | None, calibration: Calibration, clock: Clock, ids: AtiIds = AtiIds(),
+                 response_timeout_s: float = 0.02, send: Callable[[can.Message], object] | None = None):
+        if send is None:
+            if bus is None:
+                raise ConfigError("FtClient needs a bus or a send callable for its requests")
+            send = bus.send
         self.bus, self.cal, self.clock, self.ids = bus, calibration, clock, ids
-        self._send = send or bus.send
+        self._send = send
         self.response_timeout_s = response_timeout_s
         self.bias = np.zeros(6)
         self._lock = threading.Lock()
@@ -180,7 +186,7 @@ class FtClient:
             raws.append(r.raw)
         self.bias = np.mean(raws, axis=0)
         with self._lock:
-            r = self.latest  # re-expressed with the bias: the first cycle may still read it
-            if r is not None:
-                self.latest = FtReading(r.seq, r.t_s, r.raw, r.status, self.cal.wrench(r.raw, self.bias))
+            last = self.latest  # re-expressed with the bias: the first cycle may still read it
+            if last is not None:
+                self.latest = FtReading(last.seq, last.t_s, last.raw, last.status, self.cal.wrench(last.raw, self.bias))
         return self.bias

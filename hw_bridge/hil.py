@@ -189,6 +189,34 @@ def prepare(robot_name: str, skill: str):
     return robot, plan, robots.validate(robot, plan)
 
 
+@dataclass(eq=False)
+class _FaultTrigger:
+    """The streamer's on_cycle: starts ``fault`` (if any) at the first cycle ``fault_at_s``
+    after streaming started; ``fault_cycle`` is that cycle once it has come."""
+
+    world: HilWorld
+    fault: str | None
+    fault_at_s: float
+    fault_force_n: float
+    t0: float | None = None
+    fault_cycle: int | None = None
+
+    def __call__(self, k: int, t: float) -> None:
+        if self.t0 is None:
+            self.t0 = t
+        if self.fault is not None and self.fault_cycle is None and t - self.t0 >= self.fault_at_s - 1e-9:
+            # Faults start at a cycle boundary, so "the cycle of the fault" is well defined
+            # on a real clock too.
+            self.fault_cycle = k
+            if self.fault in BUS_FAULTS:
+                bus_fault = self.world.bridge_bus.fault
+                if bus_fault is None:
+                    raise RuntimeError(f"bus fault {self.fault!r}: the HIL world was built without it")
+                bus_fault.t_fault_s = t
+            else:
+                apply_device_fault(self.fault, self.world, t, self.fault_force_n)
+
+
 def run_once(robot, plan, trajectory, *, fault: str | None = None, fault_at_s: float = 0.3, rate_hz: float = 500.0,
              realtime: bool = False, ft_source="mujoco", wall_at_m: float | None = None, log_dir=None,
              max_duration_s: float = 60.0, monitor_config: MonitorConfig = MonitorConfig(), seed: int = 0,
@@ -207,20 +235,7 @@ def run_once(robot, plan, trajectory, *, fault: str | None = None, fault_at_s: f
         lim = robot.limits
         executor = PlanExecutor(trajectory, phase_specs(plan, trajectory), lim.acceleration, lim.jerk, cfg.period_s)
         monitor = StopMonitor(monitor_config, lim.position_min, lim.position_max, lim.velocity)
-        state = {"fault_cycle": None, "t0": None}
-
-        def on_cycle(k: int, t: float) -> None:
-            if state["t0"] is None:
-                state["t0"] = t
-            if fault is not None and state["fault_cycle"] is None and t - state["t0"] >= fault_at_s - 1e-9:
-                # Faults start at a cycle boundary, so "the cycle of the fault" is well defined
-                # on a real clock too.
-                state["fault_cycle"] = k
-                if fault in BUS_FAULTS:
-                    world.bridge_bus.fault.t_fault_s = t
-                else:
-                    apply_device_fault(fault, world, t, fault_force_n)
-
+        on_cycle = _FaultTrigger(world, fault, fault_at_s, fault_force_n)
         recorder = FlightRecorder(rate_hz)
         flight_dir = world.log_dir if world.log_dir is not None else None
         streamer = Streamer(executor, world.ft, world.utensil, world.arm, world.endpoint, monitor, clock, cfg,
@@ -228,7 +243,7 @@ def run_once(robot, plan, trajectory, *, fault: str | None = None, fault_at_s: f
         res = streamer.run()
         # Stop receiving before counting: the log and the dispatcher then agree on every frame.
         world.endpoint.close()
-        run = HilRun(fault, res, state["fault_cycle"], log_dir=str(world.log_dir) if world.log_dir else None)
+        run = HilRun(fault, res, on_cycle.fault_cycle, log_dir=str(world.log_dir) if world.log_dir else None)
         if res.safety_stops:
             ph = plan.phases[res.safety_stops[0]["phase"]]
             run.stop_latency_ms = world.stop_latency_ms(ph.limit_force_n)

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -82,6 +83,12 @@ class _FrameClock:
 
     def now(self) -> float:
         return self.t
+
+    def sleep_until(self, t_s: float) -> None:
+        raise RuntimeError("a replay only decodes logged frames: it does not wait")
+
+    def wait(self, event: threading.Event, timeout_s: float) -> bool:
+        raise RuntimeError("a replay only decodes logged frames: it does not wait")
 
 
 def _reconstruct_ft(can_path: Path, header: dict, tare_path: Path, rep: ReplayReport):

@@ -40,7 +40,7 @@ class UtensilClient:
         self.nodes = tuple(NodeIds(n) for n in node_ids)
         self.k = rad_per_turn
         self._lock = threading.Lock()
-        self._hb_t = [None, None]
+        self._hb_t: list[float | None] = [None, None]  # clock time of each axis' last heartbeat
         self._hb = [od.Heartbeat(0, AxisState.UNDEFINED), od.Heartbeat(0, AxisState.UNDEFINED)]
         self._pos = [0.0, 0.0]
         self.error: str | None = None
@@ -66,9 +66,9 @@ class UtensilClient:
     def status(self) -> UtensilStatus:
         now = self.clock.now()
         with self._lock:
-            ages = tuple(math.inf if t is None else now - t for t in self._hb_t)
-            return UtensilStatus(ages, tuple(h.axis_error for h in self._hb), tuple(int(h.axis_state) for h in self._hb),
-                                 tuple(self._pos))
+            (t0, t1), (h0, h1), (p0, p1) = self._hb_t, self._hb, self._pos
+            return UtensilStatus((math.inf if t0 is None else now - t0, math.inf if t1 is None else now - t1),
+                                 (h0.axis_error, h1.axis_error), (int(h0.axis_state), int(h1.axis_state)), (p0, p1))
 
     def arm(self, hold_rad: np.ndarray, timeout_s: float = 0.5) -> None:
         """Clear errors, enter closed-loop control holding ``hold_rad`` (2,) rad, and wait for both

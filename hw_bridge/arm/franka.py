@@ -18,7 +18,7 @@ from .base import ArmFault, ArmState
 
 def _import_franky():
     try:
-        import franky  # type: ignore[import-not-found]
+        import franky
     except ImportError:
         raise BackendUnavailable("the Franka backend needs franky: pip install franky-control") from None
     return franky

@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import BackendUnavailable
 from .base import ArmFault, ArmState
@@ -20,13 +21,13 @@ from .base import ArmFault, ArmState
 
 def _import_base_pb2():
     try:
-        from kortex_api.autogen.messages import Base_pb2  # type: ignore[import-not-found]
+        from kortex_api.autogen.messages import Base_pb2
     except ImportError:
         raise BackendUnavailable("the Kinova backend needs the kortex_api wheel (Kinova's Kortex releases)") from None
     return Base_pb2
 
 
-def _wrap_deg(a: np.ndarray) -> np.ndarray:
+def _wrap_deg(a: ArrayLike) -> np.ndarray:
     return (np.asarray(a, float) + 180.0) % 360.0 - 180.0
 
 

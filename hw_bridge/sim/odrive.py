@@ -32,7 +32,7 @@ class SimOdriveAxis:
         self.error = 0
         self.pos_turns = pos_rad / rad_per_turn
         self.vel_turns_s = 0.0
-        self._target = (self.pos_turns, 0.0, None)  # (pos, vel_ff, t_cmd)
+        self._target: tuple[float, float, float | None] = (self.pos_turns, 0.0, None)  # (pos, vel_ff, t_cmd)
         self._next_hb = 0.0
         self._next_enc = 0.0
         self.heartbeat_enabled = True

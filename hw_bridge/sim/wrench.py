@@ -110,7 +110,7 @@ class MujocoContactWrench:
         self.contacts = hit
         if wsum == 0.0:
             return np.zeros(6)
-        f = self.stiffness * depth * normal / max(np.linalg.norm(normal), 1e-12)
+        f = self.stiffness * depth * normal / max(float(np.linalg.norm(normal)), 1e-12)
         tq = np.cross(point / wsum - p_s, f)
         R = d.site_xmat[self._site].reshape(3, 3)
         return np.concatenate([R.T @ f, R.T @ tq])
@@ -205,11 +205,11 @@ def save_wrench_record(path, series: np.ndarray, tip_path_m: np.ndarray | None =
     ``.npz`` (arrays ``series`` and ``tip_path_m``; atomically), checked as :class:`RecordedWrench`
     checks them."""
     RecordedWrench(series, tip_path_m, tip=(lambda: np.zeros(3)) if tip_path_m is not None else None)
-    arrays = {"series": np.asarray(series, float)}
-    if tip_path_m is not None:
-        arrays["tip_path_m"] = np.asarray(tip_path_m, float)
     buf = io.BytesIO()
-    np.savez(buf, **arrays)
+    if tip_path_m is None:
+        np.savez(buf, series=np.asarray(series, float))
+    else:
+        np.savez(buf, series=np.asarray(series, float), tip_path_m=np.asarray(tip_path_m, float))
     write_atomic(path, buf.getvalue())
 
 
