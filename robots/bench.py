@@ -47,8 +47,9 @@ def bench_plan(n_waypoints: int = 200) -> skills.SkillPlan:
 
 def run(repeats: int = 3) -> dict:
     plan = bench_plan()
+    per_robot: dict[str, dict] = {}
     out = {"machine": f"{platform.machine()} {os.cpu_count()} cores, {platform.processor() or platform.platform()}",
-           "waypoints": plan.n, "robots": {}}
+           "waypoints": plan.n, "robots": per_robot}
     for name in robots.available():
         r = robots.load(name)
         robots.validate(r, plan)  # warm-up: builds the validator, compiles nothing else
@@ -58,7 +59,7 @@ def run(repeats: int = 3) -> dict:
             rep = robots.validate(r, plan)
             times.append(time.perf_counter() - t0)
             ik.append(rep.timings_s["ik"] / plan.n)
-        out["robots"][name] = {
+        per_robot[name] = {
             "feasible": rep.feasible,
             "ik_ms_per_waypoint": 1e3 * float(np.median(ik)),
             "ik_iterations_per_waypoint": float(np.mean(rep.ik_iterations[1:])),

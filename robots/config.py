@@ -9,6 +9,7 @@ values (joint position/velocity/acceleration/jerk limits) have no defaults.
 """
 from __future__ import annotations
 
+import builtins
 import math
 import tomllib
 from dataclasses import dataclass
@@ -106,7 +107,11 @@ class RobotConfig:
 
 
 class _Reader:
-    """Typed access to a TOML table with errors that name the file and the key."""
+    """Typed access to a TOML table with errors that name the file and the key.
+
+    (Annotations after the method ``str`` spell the type ``builtins.str``: in the class body the
+    name is the method.)
+    """
 
     def __init__(self, path: Path, data: dict, prefix: str = ""):
         self.path, self.data, self.prefix = path, data, prefix
@@ -140,7 +145,7 @@ class _Reader:
             raise self.err(k, f"= {v!r} is not allowed; allowed: {', '.join(allowed)}")
         return v
 
-    def num(self, k: str, default: float | None = None, lo: float = -math.inf, hi: float = math.inf) -> float:
+    def num(self, k: builtins.str, default: float | None = None, lo: float = -math.inf, hi: float = math.inf) -> float:
         v = self.data.get(k, default)
         if v is None:
             raise self.err(k, "missing; it is required (a number)")
@@ -150,7 +155,7 @@ class _Reader:
             raise self.err(k, f"= {v} is outside the allowed range [{lo}, {hi}]")
         return float(v)
 
-    def vec(self, k: str, n: int | None = None, default: list | None = None, positive: bool = False,
+    def vec(self, k: builtins.str, n: int | None = None, default: list | None = None, positive: bool = False,
             allow_inf: bool = False) -> np.ndarray:
         v = self.data.get(k, default)
         if v is None:
@@ -166,7 +171,7 @@ class _Reader:
             raise self.err(k, f"values must be > 0, got {v!r}")
         return a
 
-    def strs(self, k: str, default: list | None = None) -> tuple[str, ...]:
+    def strs(self, k: builtins.str, default: list | None = None) -> tuple[builtins.str, ...]:
         v = self.data.get(k, default)
         if v is None:
             raise self.err(k, "missing; it is required (a list of strings)")
@@ -174,7 +179,7 @@ class _Reader:
             raise self.err(k, f"must be a list of strings, got {v!r}")
         return tuple(v)
 
-    def transform(self, k: str, required: bool = True) -> Transform:
+    def transform(self, k: builtins.str, required: bool = True) -> Transform:
         """A transform written as {xyz, rpy_deg} or a list of them applied in order."""
         v = self.data.get(k)
         if v is None:
@@ -195,7 +200,7 @@ class _Reader:
             out = out @ Transform.from_xyz_rpy(xyz, np.deg2rad(rpy))
         return out
 
-    def check_known(self, allowed: set[str]) -> None:
+    def check_known(self, allowed: set[builtins.str]) -> None:
         """Reject typos: robosuite's silent **kwargs sinks are what we avoid."""
         unknown = sorted(set(self.data) - allowed)
         if unknown:
@@ -293,7 +298,7 @@ def load_config(path: str | Path) -> RobotConfig:
     plate = Plate(
         radius_m=pl.num("radius", lo=0.03, hi=0.5),
         rim_height_m=pl.num("rim_height", lo=0.0, hi=0.1),
-        center_m=tuple(pl.vec("center", 3)),  # type: ignore[arg-type]
+        center_m=tuple(pl.vec("center", 3)),
         yaw_rad=math.radians(pl.num("yaw_deg", default=0.0)),
     )
     tb = r.table("table")
@@ -336,8 +341,8 @@ def load_config(path: str | Path) -> RobotConfig:
         camera=camera,
         plate=plate,
         table_top_z=table_top_z,
-        table_center_xy=tuple(tb.vec("center", 2)),  # type: ignore[arg-type]
-        table_size_xy=tuple(tb.vec("size", 2, positive=True)),  # type: ignore[arg-type]
+        table_center_xy=tuple(tb.vec("center", 2)),
+        table_size_xy=tuple(tb.vec("size", 2, positive=True)),
         collision_exclude=tuple((a, b) for a, b in exclude_raw),
         dh=dh,
         limits_source=lim.str("source"),

@@ -74,7 +74,7 @@ def write_video(frames: list[np.ndarray], path: str | Path, fps: float = 30.0) -
     if path.suffix.lower() == ".mp4":
         path.parent.mkdir(parents=True, exist_ok=True)
         h, w = frames[0].shape[:2]
-        vw = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (w, h))
+        vw = cv2.VideoWriter(str(path), cv2.VideoWriter.fourcc(*"mp4v"), fps, (w, h))
         if not vw.isOpened():
             raise RobotError(f"OpenCV cannot write {path}; write PNG frames instead (give a folder)")
         for f in frames:

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NotRequired, TypedDict
 
 import skills
 from skills import FoodItem, Plate
@@ -19,8 +20,19 @@ PLACEMENTS: tuple[tuple[float, float, float], ...] = (
     (0.05, -0.04, 115.0),
 )
 
+class FoodSpec(TypedDict):
+    """FoodItem arguments of a representative food (its place and angle come separately)."""
+
+    food_class: str
+    extent_m: tuple[float, float]
+    height_m: float
+    volume_m3: float
+    bite_sized: NotRequired[bool]
+    resting: NotRequired[str]
+
+
 #: A representative food per skill (the situation each skill exists for).
-FOOD_FOR_SKILL = {
+FOOD_FOR_SKILL: dict[str, FoodSpec] = {
     "skewer": dict(food_class="banana", extent_m=(0.03, 0.028), height_m=0.012, volume_m3=8e-6, bite_sized=True),
     "scoop": dict(food_class="mashed_potato", extent_m=(0.04, 0.035), height_m=0.02, volume_m3=2.2e-5),
     "twirl": dict(food_class="spaghetti", extent_m=(0.06, 0.05), height_m=0.025, volume_m3=5e-5, bite_sized=False),
@@ -35,8 +47,8 @@ FOOD_FOR_SKILL = {
 
 def food_at(skill: str, x: float, y: float, angle_deg: float) -> FoodItem:
     """The representative food item of a skill placed at (x, y) with its major axis at angle_deg."""
-    kw = dict(FOOD_FOR_SKILL.get(skill, FOOD_FOR_SKILL["skewer"]))
-    return FoodItem(centroid_m=(x, y, 0.0), major_axis_rad=math.radians(angle_deg), **kw)
+    spec = FOOD_FOR_SKILL.get(skill, FOOD_FOR_SKILL["skewer"])
+    return FoodItem(centroid_m=(x, y, 0.0), major_axis_rad=math.radians(angle_deg), **spec)
 
 
 @dataclass(frozen=True)

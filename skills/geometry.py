@@ -7,6 +7,7 @@ across the row of tines, +y is the normal of the fork's face (the side that carr
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 
 def quat_from_matrix(R: np.ndarray) -> np.ndarray:
@@ -57,11 +58,11 @@ def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def quat_angle(a: np.ndarray, b: np.ndarray) -> float:
     """Rotation angle between two unit quaternions, rad in [0, pi]."""
-    d = abs(float(np.dot(a, b)) / (np.linalg.norm(a) * np.linalg.norm(b)))
+    d = abs(float(np.dot(a, b)) / float(np.linalg.norm(a) * np.linalg.norm(b)))
     return 2.0 * float(np.arccos(min(1.0, d)))
 
 
-def tine_frame(tine_dir: np.ndarray, row_dir: np.ndarray) -> np.ndarray:
+def tine_frame(tine_dir: ArrayLike, row_dir: ArrayLike) -> np.ndarray:
     """Tip orientation from where the tines point and where their row runs.
 
     Args:
