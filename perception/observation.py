@@ -446,7 +446,9 @@ def load_observation(rgb_path: str | Path, depth_path: str | Path, camera_path: 
     rgb, depth = load_rgb(rgb_path), load_depth(depth_path)
     if cam.size is not None and cam.size != (rgb.shape[1], rgb.shape[0]):
         raise ObservationError(f"image is {rgb.shape[1]}x{rgb.shape[0]} but the intrinsics are for {cam.size[0]}x{cam.size[1]}")
-    return Observation(rgb, depth, cam.K, cam.camera_pose if camera_pose is None else camera_pose)
+    pose = cam.camera_pose if camera_pose is None else camera_pose
+    assert pose is not None  # require_pose: load_camera_file raised if the file has none
+    return Observation(rgb, depth, cam.K, pose)
 
 
 def look_at_pose(eye_m, target_m, up=(1.0, 0.0, 0.0)) -> np.ndarray:

@@ -59,7 +59,7 @@ def _smooth_noise(shape: tuple[int, int], rng: np.random.Generator, scale_cells:
     """Zero-mean, unit-std smooth noise with correlation length ~scale_cells."""
     import cv2
 
-    n = rng.standard_normal(shape).astype(np.float32)
+    n: np.ndarray = rng.standard_normal(shape).astype(np.float32)
     if scale_cells > 0.5:
         k = int(2 * round(2 * scale_cells) + 1)
         n = cv2.GaussianBlur(n, (k, k), scale_cells)
@@ -86,7 +86,7 @@ def texture(food: str, shape: tuple[int, int], rng: np.random.Generator, cell_m:
     base, sec = np.array(a.base, np.float32), np.array(a.second, np.float32)
     mm = 1e-3 / cell_m  # cells per millimetre
     h, w = shape
-    t = np.zeros((h, w), np.float32)  # weight of the second colour
+    t: np.ndarray = np.zeros((h, w), np.float32)  # weight of the second colour
     shade = 1.0 + 0.03 * _smooth_noise(shape, rng, 3 * mm)
     if a.texture == "smooth":
         t = np.clip(0.5 + 0.5 * _smooth_noise(shape, rng, 4 * mm), 0, 1) * a.amount

@@ -38,15 +38,22 @@ class SceneState:
     plate_center_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
+def _camera_quat(R: np.ndarray) -> tuple[float, float, float, float]:
+    """(w, x, y, z) of a (3, 3) camera-to-scene rotation, as ``mpm.Camera`` takes it."""
+    from skills.geometry import quat_from_matrix
+
+    w, x, y, z = (float(v) for v in quat_from_matrix(R))
+    return w, x, y, z
+
+
 def sim2real_camera(observation: Observation, plate_center_m=(0.0, 0.0, 0.0)):
     """The ``mpm.Camera`` of a real observation, in a scene whose plate frame is at plate_center_m."""
     import mpm
-    from skills.geometry import quat_from_matrix
 
     T = observation.camera_pose
-    pos = T[:3, 3] + np.asarray(plate_center_m, dtype=float)
+    x, y, z = (float(v) for v in T[:3, 3] + np.asarray(plate_center_m, dtype=float))
     return mpm.Camera(observation.width, observation.height, observation.fx, observation.fy, observation.cx,
-                      observation.cy, tuple(float(v) for v in pos), tuple(float(v) for v in quat_from_matrix(T[:3, :3])))
+                      observation.cy, (x, y, z), _camera_quat(T[:3, :3]))
 
 
 def _as_scene(state):
@@ -141,7 +148,6 @@ def rendered_prototypes(pixel_m: float, spacing_m: float):
     """
     import mpm
     from skills import FOOD_CLASSES
-    from skills.geometry import quat_from_matrix
 
     from .foodclass import Prototypes, features, painted_patch
     from .mesh import heightfield_mesh, sample_particles
@@ -153,7 +159,7 @@ def rendered_prototypes(pixel_m: float, spacing_m: float):
     z_cam = 0.43  # any height: fx is chosen so that a pixel covers ``pix`` at the slab's top
     T = look_at_pose((0.0, 0.0, z_cam), (0.0, 0.0, 0.0))
     cam = mpm.Camera(n, n, z_cam / pix, z_cam / pix, (n - 1) / 2, (n - 1) / 2, (0.0, 0.0, z_cam),
-                     tuple(float(v) for v in quat_from_matrix(T[:3, :3])))
+                     _camera_quat(T[:3, :3]))
     thick = 0.008
     slab = heightfield_mesh(np.full((n, n), thick, np.float32), np.ones((n, n), bool), (-half, -half), pix)
     rng = np.random.default_rng(12345)

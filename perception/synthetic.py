@@ -173,7 +173,7 @@ def _heights(food: str, fp: np.ndarray, peak_m: float, rng: np.random.Generator)
     else:
         reach = min(0.02, float(dist_m.max()))
         t = np.clip(dist_m / reach, 0, 1)
-        lumps = cv2.GaussianBlur(rng.standard_normal(fp.shape).astype(np.float32), (0, 0), 3)
+        lumps: np.ndarray = cv2.GaussianBlur(rng.standard_normal(fp.shape).astype(np.float32), (0, 0), 3)
         lumps /= np.abs(lumps).max() + 1e-9
         h = peak_m * (1 - (1 - t) ** 2) * (1 + 0.12 * lumps)
     return np.where(fp, np.maximum(h, 0.3e-3), 0.0).astype(np.float32)

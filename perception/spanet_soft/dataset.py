@@ -152,13 +152,16 @@ def parse_record(obj: dict, root: Path, where: str, line: int = 0) -> Record:
     has_rates, has_attempt = "success_rates" in obj, "attempt" in obj
     if has_rates == has_attempt:
         raise DatasetFormatError(f"{where}: exactly one of 'success_rates' or 'attempt' is required, got {'both' if has_rates else 'neither'}")
-    rates = action = success = None
+    rates: tuple[float, float, float] | None = None
+    action: str | None = None
+    success: bool | None = None
     if has_rates:
         sr = obj["success_rates"]
         if not isinstance(sr, dict) or set(sr) != set(ACTIONS):
             got = sorted(sr) if isinstance(sr, dict) else sr
             raise DatasetFormatError(f"{where}: field 'success_rates' = {got!r} must map each of {', '.join(ACTIONS)} to a rate")
-        rates = tuple(_rate(where, f"success_rates.{a}", sr[a]) for a in ACTIONS)
+        r0, r1, r2 = (_rate(where, f"success_rates.{a}", sr[a]) for a in ACTIONS)  # ACTIONS: skewer, scoop, twirl
+        rates = (r0, r1, r2)
     else:
         at = obj["attempt"]
         if not isinstance(at, dict) or set(at) != {"action", "success"}:

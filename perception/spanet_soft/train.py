@@ -168,6 +168,7 @@ def train_spanet(data: SpanetDataset, config: TrainConfig = TrainConfig(), progr
     with torch.random.fork_rng(devices=[]):  # seeded init without touching the caller's RNG
         torch.manual_seed(config.seed)
         model = SpanetSoft()
+    opt: torch.optim.Optimizer
     if config.optimizer == "adam":
         opt = torch.optim.Adam(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     else:
@@ -194,7 +195,8 @@ def train_spanet(data: SpanetDataset, config: TrainConfig = TrainConfig(), progr
         train_loss = total / len(order)
         if len(val_idx):
             val_loss, mae = _evaluate(model, tensors, val_idx, config.batch_size, config.smooth_l1_beta)
-            history.append(EpochStats(epoch, train_loss, val_loss, tuple(float(m) for m in mae)))
+            m0, m1, m2 = (float(m) for m in mae)  # one per action
+            history.append(EpochStats(epoch, train_loss, val_loss, (m0, m1, m2)))
             if val_loss < best_loss:
                 best_loss, best_epoch, best_state = val_loss, epoch, copy.deepcopy(model.state_dict())
             epochs.set_postfix(train=f"{train_loss:.4f}", val=f"{val_loss:.4f}", best=best_epoch)

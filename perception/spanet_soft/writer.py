@@ -60,13 +60,13 @@ def append_record(
     if isinstance(outcome_or_rates, (bool, np.bool_)):
         if action not in ACTIONS:
             raise DatasetFormatError(f"action = {action!r} with an attempt outcome; allowed: {', '.join(ACTIONS)}")
-        result = {"attempt": {"action": action, "success": bool(outcome_or_rates)}}
+        result: dict[str, object] = {"attempt": {"action": action, "success": bool(outcome_or_rates)}}
     elif isinstance(outcome_or_rates, Mapping):
         if action is not None:
             raise DatasetFormatError(f"action = {action!r} with a rates mapping: pass action=None (the rates cover every action)")
         if set(outcome_or_rates) != set(ACTIONS):
             raise DatasetFormatError(f"rates keys {sorted(outcome_or_rates)} must be exactly {', '.join(ACTIONS)}")
-        rates = {}
+        rates: dict[str, float] = {}
         for a in ACTIONS:
             v = outcome_or_rates[a]
             if isinstance(v, bool) or not isinstance(v, (int, float, np.floating)) or not 0.0 <= float(v) <= 1.0:
