@@ -26,6 +26,7 @@ import os
 import platform
 import sys
 import time
+from typing import TypedDict
 
 import numpy as np
 
@@ -33,6 +34,15 @@ from .quality import Quality
 
 #: Wall-time target of one plate per quality, s.
 TARGET_S: dict[Quality, float] = {Quality.FAST: 60.0, Quality.FULL: 10.0}
+
+
+class BenchRun(TypedDict):
+    """One timed decision of :func:`run`."""
+
+    run: str
+    wall_s: float
+    stages_s: dict[str, float]
+    items: list[dict]
 
 
 def run(plate: str = "plate_08", quality: Quality | str = Quality.FAST, arch: str = "cpu") -> dict:
@@ -43,7 +53,7 @@ def run(plate: str = "plate_08", quality: Quality | str = Quality.FAST, arch: st
     quality = Quality(quality)
     obs, _ = perception.synthetic.load_plate(plate)
     cfg = LoopConfig(quality=quality, arch=arch)
-    runs = []
+    runs: list[BenchRun] = []
     for label in ("first (loads kernels)", "warm"):
         t0 = time.perf_counter()
         res = run_plate(obs, cfg)

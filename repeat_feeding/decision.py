@@ -142,18 +142,18 @@ def decide(
 
     sims = tuple(simulate(list(candidates)))
     # Candidates by predicted outcome, best first; only those that beat direct acquisition.
-    ranked = sorted((c for c in sims if c.success is not None), key=lambda c: -c.best)
-    for c in ranked:
+    ranked = sorted(((c, c.success) for c in sims if c.success is not None), key=lambda cs: -cs[0].best)
+    for c, success in ranked:
         if c.best <= best_direct:
             break
         why = feasible(c.action, None)
         if why is not None:
             dropped.append((c.action, why))
             continue
-        acq = first_feasible_acquisition(c.success, c.action)
+        acq = first_feasible_acquisition(success, c.action)
         if acq is None:
             continue
-        steps = (Step(c.action, SkillKind.PRE_ACQUISITION, c.best, repeat_if_not_improved=True),
+        steps: tuple[Step, ...] = (Step(c.action, SkillKind.PRE_ACQUISITION, c.best, repeat_if_not_improved=True),
                  Step(acq[0], SkillKind.ACQUISITION, acq[1]))
         return Decision(direct, steps, sims, tuple(dropped), simulated=True)
     # No pre-acquisition helps (or none is feasible): acquire directly with the best option.

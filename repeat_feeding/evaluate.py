@@ -96,7 +96,7 @@ def evaluate(plates, config: LoopConfig, progress=None, items_csv: Path | None =
             obs, _ = perception.synthetic.load_plate(name)
             res = run_plate(obs, config, progress=progress)
             results.append(res)
-            if w:
+            if w is not None and f is not None:
                 w.writerows(item_rows(name, res))
                 f.flush()
     finally:

@@ -317,6 +317,8 @@ def _simulate_item(observation, content, index: int, actions, plate: Plate, conf
     def look(o: SimOutcome) -> Reobservation:
         if o.error is not None:
             return Reobservation.lost(ReobserveFailure.NOT_SIMULATED, o.error)
+        if o.positions_m is None or o.rgb is None or o.depth is None:
+            return Reobservation.lost(ReobserveFailure.NOT_SIMULATED, "the simulation returned no particles or render")
         target = o.positions_m[o.item_slices[index]].mean(axis=0)[:2]
         return reobserve(perception.Observation(o.rgb, o.depth, observation.K, observation.camera_pose,
                                                 o.particle_spacing_m),
@@ -327,7 +329,7 @@ def _simulate_item(observation, content, index: int, actions, plate: Plate, conf
         seen_all = list(pool.map(look, outcomes))
     for o, seen in zip(outcomes, seen_all, strict=True):
         res.outcomes[o.action] = o
-        if not seen.found:
+        if seen.item is None:  # not found (a Reobservation has an item and its success, or neither)
             cands.append(Candidate(o.action, None, o.sim_time_s, seen.detail))
             continue
         res.outcome_items[o.action] = seen.item

@@ -201,7 +201,7 @@ def _target(items: list[SimItem], plan: SkillPlan) -> int | None:
 
 
 def build_scene(items: list[SimItem], plate: Plate, quality: Quality | str, arch: str, batch: int, seed: int = 0,
-                top_m: float = 0.08, xy_box: np.ndarray | None = None):
+                top_m: float = 0.08, xy_box: np.ndarray | None = None) -> tuple[mpm.Scene, list[mpm.Body]]:
     """An MPM scene of the plate with the items' particles (plate frame = scene frame).
 
     ``top_m`` is the highest point anything reaches (food or fork), m; ``xy_box`` (x0, y0, x1,
@@ -220,7 +220,7 @@ def build_scene(items: list[SimItem], plate: Plate, quality: Quality | str, arch
     # A thin SDF plate leaks particles at coarse grids: make it (and its rim) >= 2 cells thick.
     scene.add_plate(Plate(plate.radius_m, plate.rim_height_m), rim_width_m=max(0.008, 2 * q.dx_m),
                     thickness_m=max(0.004, 2 * q.dx_m))
-    bodies = []
+    bodies: list[mpm.Body] = []
     for s in items:
         preset = mpm.foods.get(s.preset)
         mats = [c.material for c in preset.components]
@@ -281,8 +281,14 @@ def render_items(positions_m: np.ndarray, items: list[SimItem], camera, plate: P
     from perception.sim2real import SceneState, sim2real
 
     col = np.concatenate([s.colors for s in items])
-    spacing = np.concatenate([np.full(len(s.positions_m), np.cbrt(s.particle_volume_m3)) for s in items])
+    spacing = np.concatenate([np.full(len(s.positions_m), np.cbrt(_particle_volume(s))) for s in items])
     return sim2real(SceneState(positions_m, col, float(np.mean(spacing)) ** 3, plate), camera)
+
+
+def _particle_volume(s: SimItem) -> float:
+    if s.particle_volume_m3 is None:
+        raise ValueError(f"the {s.preset} item has no particle volume: render it from a Real2Sim item made with particles")
+    return s.particle_volume_m3
 
 
 def _unchanged(items, action, camera, plate) -> SimOutcome:
@@ -338,10 +344,10 @@ def _simulate_batch(items, sel, plate, windowed, camera, quality, arch, seed) ->
             out.append(SimOutcome(a, None, (), None, None, sim_time_s=spent[k],
                                   error="food reached the edge of the simulated part of the plate"))
             continue
-        pos = [s.positions_m for s in items]
+        per_item = [s.positions_m for s in items]
         for j, b in zip(sel, bodies, strict=True):
-            pos[j] = moved[b.slice]
-        pos = np.concatenate(pos)
+            per_item[j] = moved[b.slice]
+        pos = np.concatenate(per_item)
         o = render_items(pos, items, camera, plate)
         w = scene.wrench(copy=k)
         fmag = np.linalg.norm(np.asarray(w.force_n), axis=1) if len(w.t_s) else np.zeros(1)

@@ -5,8 +5,12 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ..cli import UsageError
+
+if TYPE_CHECKING:
+    import numpy as np
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -67,7 +71,8 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--rate {args.rate}: allowed 100..1000 Hz")
     if args.fault_at <= 0:
         raise UsageError(f"--fault-at {args.fault_at}: must be > 0 s")
-    source, tip_path = "mujoco", None
+    source: str | np.ndarray = "mujoco"  # or a recorded (K, 7) wrench series
+    tip_path: np.ndarray | None = None
     if args.wrench:
         try:
             source, tip_path = load_wrench_record(args.wrench)
@@ -88,13 +93,13 @@ def run(args: argparse.Namespace) -> int:
               file=sys.stderr)
         return 1
     wall = default_wall_at_m(robot, plan) if not args.wrench else None
-    runs = []
+    runs: list[dict] = []
     for fault in (faults or (None,)):
         log_dir = Path(args.log_dir) / (fault or "nominal") if args.log_dir else None
-        r = run_once(robot, plan, rep.trajectory, fault=fault, fault_at_s=args.fault_at, rate_hz=args.rate,
-                     realtime=args.clock == "real", ft_source=source, wall_at_m=wall, log_dir=log_dir,
-                     ft_tip_path_m=tip_path)
-        runs.append(r.to_dict())
+        hil_run = run_once(robot, plan, rep.trajectory, fault=fault, fault_at_s=args.fault_at, rate_hz=args.rate,
+                           realtime=args.clock == "real", ft_source=source, wall_at_m=wall, log_dir=log_dir,
+                           ft_tip_path_m=tip_path)
+        runs.append(hil_run.to_dict())
     ok = all(all(v for v in r["checks"].values() if isinstance(v, bool)) for r in runs)
     lat = [r["stop_latency_ms"] for r in runs if r["stop_latency_ms"] is not None]
     summary = {

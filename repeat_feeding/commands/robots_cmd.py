@@ -3,6 +3,27 @@ from __future__ import annotations
 
 import argparse
 import json
+from typing import TypedDict
+
+
+class CameraRow(TypedDict):
+    name: str
+    mount: str
+    width: int
+    height: int
+
+
+class RobotRow(TypedDict):
+    """One embodiment as ``repeat-feeding robots --json`` prints it."""
+
+    name: str
+    arm_joints: list[str]
+    dof: int
+    flange: str
+    model_source: str
+    camera: CameraRow
+    plate_center_m: list[float]
+    description: str
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -15,7 +36,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import robots
 
-    rows = []
+    rows: list[RobotRow] = []
     for name in robots.available():
         r = robots.load(name)
         c = r.config
@@ -33,8 +54,8 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(rows, indent=2))
         return 0
     print(f"{'robot':20s} {'dof':>3s}  {'flange':18s} {'camera':22s} {'plate centre (m)':22s}")
-    for r in rows:
-        cam = f"{r['camera']['name']} ({r['camera']['mount']})"
-        pc = ", ".join(f"{v:.3f}" for v in r["plate_center_m"])
-        print(f"{r['name']:20s} {r['dof']:3d}  {r['flange']:18s} {cam:22s} ({pc})")
+    for row in rows:
+        cam = f"{row['camera']['name']} ({row['camera']['mount']})"
+        pc = ", ".join(f"{v:.3f}" for v in row["plate_center_m"])
+        print(f"{row['name']:20s} {row['dof']:3d}  {row['flange']:18s} {cam:22s} ({pc})")
     return 0

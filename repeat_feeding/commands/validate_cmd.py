@@ -115,6 +115,9 @@ def run(args: argparse.Namespace) -> int:
     if args.render:
         from robots.render import RenderUnavailable, render_frames, write_video
 
+        if report.trajectory is None:
+            print("repeat-feeding validate: cannot render: validation produced no trajectory", file=sys.stderr)
+            return 2
         try:
             frames = render_frames(robot, report.trajectory, fps=args.fps)
         except RenderUnavailable as e:
