@@ -126,7 +126,7 @@ def fit_budget(
         particles_per_cell for each item.
     """
     cell = dx_m**3
-    want = sum(f.particles_per_cell * v / cell for f, v in zip(foods, volumes_m3))
+    want = sum(f.particles_per_cell * v / cell for f, v in zip(foods, volumes_m3, strict=True))
     scale = min(1.0, max_particles / want) if want > 0 else 1.0
     return tuple(max(1.0, f.particles_per_cell * scale) for f in foods)
 

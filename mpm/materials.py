@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import ClassVar, Union
+from typing import ClassVar
 
 from .errors import MaterialError
 
@@ -268,7 +268,7 @@ class HerschelBulkley:
         return self.yield_stress == 0 and self.flow_index == 1
 
     @property
-    def kind(self) -> int:  # type: ignore[override]
+    def kind(self) -> int:
         return VISCOUS if self.newtonian else VISCOPLASTIC
 
     @property
@@ -297,7 +297,7 @@ class HerschelBulkley:
         return math.inf
 
 
-Material = Union[Elastic, VonMises, Snow, DruckerPrager, HerschelBulkley]
+Material = Elastic | VonMises | Snow | DruckerPrager | HerschelBulkley
 
 
 def is_material(obj: object) -> bool:

@@ -39,7 +39,7 @@ class Camera:
     quat: tuple[float, float, float, float]
 
     @staticmethod
-    def look_at(eye, target, up=(0.0, 1.0, 0.0), width: int = 128, height: int = 128, fov_deg: float = 60.0) -> "Camera":
+    def look_at(eye, target, up=(0.0, 1.0, 0.0), width: int = 128, height: int = 128, fov_deg: float = 60.0) -> Camera:
         """A camera at ``eye`` (m) looking at ``target`` with ``up`` roughly image-up."""
         eye, target, up = (np.asarray(a, dtype=float) for a in (eye, target, up))
         z = target - eye
@@ -51,7 +51,8 @@ class Camera:
         y = np.cross(z, x)
         q = quat_from_matrix(np.column_stack([x, y, z]))
         f = 0.5 * width / math.tan(math.radians(fov_deg) / 2)
-        return Camera(width, height, f, f, (width - 1) / 2, (height - 1) / 2, tuple(eye), tuple(q))  # type: ignore[arg-type]
+        return Camera(width, height, f, f, (width - 1) / 2, (height - 1) / 2, (float(eye[0]), float(eye[1]), float(eye[2])),
+                      (float(q[0]), float(q[1]), float(q[2]), float(q[3])))
 
     def project(self, points_m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Scene points (N, 3) -> pixel u (N,), v (N,), depth z (N,) m along the optical axis."""
