@@ -9,8 +9,7 @@
 
 Nothing here initialises Taichi: the first scene that is built does (see :mod:`mpm.runtime`).
 """
-from . import foods, materials
-from . import runtime
+from . import foods, geometry, materials, plate_press, runtime
 from .errors import (
     ArchError,
     MaterialError,
@@ -25,6 +24,11 @@ from .scene import Body, Scene
 from .sensor import PhaseEvent, Wrench
 
 __all__ = [
+    "foods",
+    "geometry",
+    "materials",
+    "plate_press",
+    "runtime",
     "ArchError",
     "Body",
     "Box",

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import time
 from dataclasses import dataclass
@@ -44,7 +43,7 @@ LARGE = Sizes(64, 64**3 // 4, 2e-4)
 def _push_plan(direction: tuple[float, float], half: float, z: float, duration_s: float) -> skills.SkillPlan:
     """A fork sweeping through the food along ``direction`` (plate frame), tines down."""
     d = np.array([direction[0], direction[1], 0.0])
-    q = tine_frame((0, 0, -1), (-d[1], d[0], 0.0))
+    q = tine_frame(np.array([0.0, 0.0, -1.0]), np.array([-d[1], d[0], 0.0]))
     p0, p1 = -half * d + (0, 0, z), half * d + (0, 0, z)
     t = np.array([0.0, duration_s])
     phase = skills.Phase("push", t, np.stack([p0, p1]), np.stack([q, q]), np.zeros(2), np.zeros(2), 1e3, None, True)
@@ -52,7 +51,8 @@ def _push_plan(direction: tuple[float, float], half: float, z: float, duration_s
 
 
 def standard_scene(
-    material, sizes: Sizes = STANDARD, batch: int = 1, directions=((1.0, 0.0),), arch: str = "auto"
+    material, sizes: Sizes = STANDARD, batch: int = 1, directions=((1.0, 0.0),), arch: str = "auto",
+    side_aware: bool = True,
 ) -> Scene:
     """The benchmark scene: a block of ``sizes.particles`` particles on a plate, fork sweeping.
 
@@ -61,7 +61,7 @@ def standard_scene(
     """
     L = (sizes.n_grid - 1) * DX_M
     lo = np.array([-L / 2, -L / 2, -0.2 * L])
-    s = Scene(lower=lo, upper=lo + L, dx=DX_M, arch=arch, seed=0, batch=batch, dt=1e-4)
+    s = Scene(lower=lo, upper=lo + L, dx=DX_M, arch=arch, seed=0, batch=batch, dt=1e-4, side_aware_fork=side_aware)
     side = (sizes.particles / 4.0) ** (1 / 3) * DX_M
     s.add_box(material, (-side / 2, -side / 2, 0.001), (side / 2, side / 2, 0.001 + side), particles_per_cell=4)
     s.add_plate(skills.Plate(radius_m=0.3 * L, rim_height_m=0.1 * L), friction=0.5)
@@ -72,6 +72,14 @@ def standard_scene(
 
 FLUID = materials.HerschelBulkley(density=1000.0, bulk_modulus=4e4, yield_stress=0.0, consistency=1e-3, flow_index=1.0, name="water")
 ELASTIC = materials.Elastic(E=5e3, nu=0.3, density=1050.0, name="jelly")
+
+
+def _runtime() -> runtime.Runtime:
+    """The running Taichi runtime (a scene has been built by then)."""
+    rt = runtime.current()
+    if rt is None:
+        raise RuntimeError("mpm.bench: no Taichi runtime yet (build a scene first)")
+    return rt
 
 
 class _Timer:
@@ -109,13 +117,13 @@ def run_standard(sizes: Sizes = STANDARD, substeps: int = 200, repeats: int = 3,
         "particles": s.n_particles,
         "grid": list(s.n_nodes),
         "substeps": substeps,
-        "arch": runtime.current().arch,
+        "arch": _runtime().arch,
         "particle_substeps_per_s": tm.best,
         "model": "HerschelBulkley (Newtonian)",
         "dt_s": s.dt,
         "fork": True,
         "plate": True,
-        "cpu_threads": runtime.current().cpu_threads,
+        "cpu_threads": _runtime().cpu_threads,
     }
 
 
@@ -134,6 +142,8 @@ def compare_reference(sizes: Sizes = STANDARD, substeps: int = 150, repeats: int
         _Timer("reference_mpm3d", ref_step, ref.n_particles, sizes.n_grid),
         _scene_timer("fluid", standard_scene(FLUID, sizes, arch=arch), sizes.n_grid),
         _scene_timer("elastic", standard_scene(ELASTIC, sizes, arch=arch), sizes.n_grid),
+        # the cost of the side-aware fork transfers: the same elastic scene without them
+        _scene_timer("elastic_plain_fork", standard_scene(ELASTIC, sizes, arch=arch, side_aware=False), sizes.n_grid),
     ]
     # batching: K candidates of a small scene (1/8 of the standard) in one simulation vs K runs
     small = Sizes(sizes.n_grid, max(1024, sizes.particles // 8), sizes.ref_dt)
@@ -154,8 +164,8 @@ def compare_reference(sizes: Sizes = STANDARD, substeps: int = 150, repeats: int
     cpu = {tm.name: tm.best_cpu for tm in timers}
     ref_pss = best["reference_mpm3d"]
     return {
-        "arch": runtime.current().arch,
-        "cpu_threads": runtime.current().cpu_threads,
+        "arch": _runtime().arch,
+        "cpu_threads": _runtime().cpu_threads,
         "grid": sizes.n_grid,
         "substeps_per_round": substeps,
         "repeats": repeats,
@@ -173,6 +183,11 @@ def compare_reference(sizes: Sizes = STANDARD, substeps: int = 150, repeats: int
             "ratio_to_reference": best["elastic"] / ref_pss,
             "ratio_to_reference_cpu_time": cpu["elastic"] / cpu["reference_mpm3d"],
             "target": 0.6,
+        },
+        "side_aware_fork": {
+            "with_particle_substeps_per_s": best["elastic"],
+            "without_particle_substeps_per_s": best["elastic_plain_fork"],
+            "cost": best["elastic_plain_fork"] / best["elastic"] - 1.0,
         },
         "batch": {
             "copies": batch,
@@ -194,6 +209,9 @@ def _print_compare(r: dict) -> None:
         print(f"  ours, {k:<9}  {m['particles']:>7} particles  {m['particle_substeps_per_s'] / 1e6:7.3f} M  "
               f"= {m['ratio_to_reference']:.2f}x reference (target >= {m['target']}x: {ok}; "
               f"per CPU second {m['ratio_to_reference_cpu_time']:.2f}x)")
+    sa = r["side_aware_fork"]
+    print(f"  side-aware fork transfers (elastic): {sa['with_particle_substeps_per_s'] / 1e6:.3f} M with, "
+          f"{sa['without_particle_substeps_per_s'] / 1e6:.3f} M without: {100 * sa['cost']:+.0f} % time")
     b = r["batch"]
     print(f"  batch of {b['copies']} x {b['particles_per_copy']} particles: batched {b['batched_particle_substeps_per_s'] / 1e6:.3f} M, "
           f"sequential {b['sequential_particle_substeps_per_s'] / 1e6:.3f} M: gain {b['gain']:.2f}x")

@@ -43,7 +43,11 @@ W_GROUND_Z, W_GROUND_MU, W_HAS_GROUND = 0, 1, 2
 W_PLATE_C, W_PLATE_R, W_PLATE_RW, W_PLATE_RH, W_PLATE_T, W_PLATE_MU, W_HAS_PLATE = 3, 6, 7, 8, 9, 10, 11
 W_SKIN, W_FORK_R, W_FORK_NBOX, W_FORK_SKIN = 12, 13, 14, 15
 W_FORK_LO, W_FORK_HI = 16, 19  # tip-frame bounding box of the fork boxes, m
-WORLD = 24
+# side-aware transfers (CPIC): on/off, band half-width (m), the blade sheet's tip-frame box:
+# lo (3), hi (3) (the tines: x across the row, y the face normal, z along the tines)
+W_SIDE, W_SIDE_BAND, W_BLADE_LO, W_BLADE_HI = 24, 25, 26, 29
+W_CUT_BAND = 23  # a particle this close to the blade's mid-plane, over it, is cut, m
+WORLD = 32
 
 
 def bucket(n: int, floor: int = 16384) -> int:
@@ -257,7 +261,15 @@ class Engine:
         self.vol = ti.field(ti.f32)  # rest volume, m^3
         self.mat = ti.field(ti.i32)  # row of the material table
         self.A = ti.Matrix.field(3, 3, ti.f32)  # this substep's APIC affine term (stress + mass C), kg/s
-        fb.dense(ti.i, capacity).place(self.x, self.v, self.C, self.F, self.Jp, self.vol, self.mat, self.A)
+        # the side of the fork's blade the particle is on while it is near the blade (+1 / -1 in
+        # the tip frame's y, the tines' face normal), 0 elsewhere (CPIC's particle tag)
+        self.side = ti.field(ti.i32)
+        # 1 once the blade's sheet has passed through the particle: the cut surface, which
+        # carries no tension from then on (so the two sides cannot weld back once the blade
+        # has gone by and they share grid nodes again)
+        self.cut = ti.field(ti.i32)
+        fb.dense(ti.i, capacity).place(self.x, self.v, self.C, self.F, self.Jp, self.vol, self.mat, self.A, self.side,
+                                       self.cut)
         # -- grid (K copies) -----------------------------------------------------------
         self.grid_p = ti.Vector.field(4, ti.i64)  # fixed-point momentum (3) and mass, per part
         self.grid_v = ti.Vector.field(3, ti.f32)  # node velocity after the grid step, m/s
@@ -291,8 +303,62 @@ class Engine:
         """Free the fields (the engine must not be used afterwards)."""
         self._tree.destroy()
 
+    # -- the fork's blade, for side-aware transfers (CPIC, Hu et al. 2018) ----------------
     @ti.func
-    def _scatter(self, p, b, lane, origin, inv_dx, dx, q_scale, atomic: ti.template()):
+    def _fork_tip(self, b, row):
+        return ti.Vector([self.fork_state[row, b, FS_POS + a] for a in ti.static(range(3))])
+
+    @ti.func
+    def _fork_rot(self, b, row):
+        return ti.Matrix(
+            [[self.fork_state[row, b, FS_ROT + 3 * r_ + c_] for c_ in ti.static(range(3))] for r_ in ti.static(range(3))]
+        )
+
+    @ti.func
+    def _fork_vel(self, b, row):
+        return ti.Vector([self.fork_state[row, b, FS_VEL + a] for a in ti.static(range(3))])
+
+    @ti.func
+    def _fork_omega(self, b, row):
+        return ti.Vector([self.fork_state[row, b, FS_OMEGA + a] for a in ti.static(range(3))])
+
+    @ti.func
+    def _over_blade(self, pl):
+        """1 if a tip-frame point lies over the blade sheet (within its x and z extent), else 0."""
+        out = 0
+        if (pl[0] >= self.world[W_BLADE_LO] and pl[0] <= self.world[W_BLADE_HI]
+                and pl[2] >= self.world[W_BLADE_LO + 2] and pl[2] <= self.world[W_BLADE_HI + 2]):
+            out = 1
+        return out
+
+    @ti.func
+    def _update_side(self, p, b, row):
+        """CPIC's particle tag: a particle over the blade and within the band takes the side it
+        is on when it arrives and keeps it while it stays (so it cannot tunnel through the
+        blade); elsewhere it has none."""
+        s = 0
+        if self.fork_state[row, b, FS_ACTIVE] > 0:
+            pl = self._fork_rot(b, row).transpose() @ (self.x[p] - self._fork_tip(b, row))
+            if self._over_blade(pl) == 1 and ti.abs(pl[1]) < self.world[W_SIDE_BAND]:
+                s = self.side[p]
+                if s == 0:
+                    s = 1 if pl[1] >= 0 else -1
+                if ti.abs(pl[1]) < self.world[W_CUT_BAND]:
+                    self.cut[p] = 1
+        self.side[p] = s
+
+    @ti.func
+    def _other_side(self, xg, tip, Rm, s):
+        """1 if the grid node at xg lies over the blade on the other side from side s."""
+        pl = Rm.transpose() @ (xg - tip)
+        out = 0
+        if self._over_blade(pl) == 1:
+            if (pl[1] >= 0 and s < 0) or (pl[1] < 0 and s > 0):
+                out = 1
+        return out
+
+    @ti.func
+    def _scatter(self, p, b, lane, origin, inv_dx, dx, q_scale, row, atomic: ti.template()):
         """P2G of particle p (of copy b) into momentum grid ``lane``: momentum m v + affine
         dpos and mass, in fixed-point counts; marks copy b's activity blocks it touches."""
         mass = self.mat_par[self.mat[p]][0] * self.vol[p]
@@ -303,16 +369,26 @@ class Engine:
         mv_q = mass * q_scale * self.v[p]
         aff_q = self.A[p] * q_scale
         m_q = mass * q_scale
+        s = self.side[p]
+        tip = ti.Vector([0.0, 0.0, 0.0])
+        Rm = ti.Matrix.identity(ti.f32, 3)
+        if s != 0:
+            tip = self._fork_tip(b, row)
+            Rm = self._fork_rot(b, row)
         for off in ti.static(ti.grouped(ti.ndrange(3, 3, 3))):
             dpos = (off - fx) * dx
             weight = w[off[0]][0] * w[off[1]][1] * w[off[2]][2]
             mom = weight * (mv_q + aff_q @ dpos)
             q = ti.cast(ti.Vector([mom[0], mom[1], mom[2], weight * m_q]), ti.i64)
             I = base + off
-            if ti.static(atomic):
-                self.grid_p[lane, I[0], I[1], I[2]] += q
-            else:
-                self.grid_p[lane, I[0], I[1], I[2]] = self.grid_p[lane, I[0], I[1], I[2]] + q
+            skip = 0
+            if s != 0:  # a tagged particle writes nothing to nodes across the blade
+                skip = self._other_side(origin + I * dx, tip, Rm, s)
+            if skip == 0:
+                if ti.static(atomic):
+                    self.grid_p[lane, I[0], I[1], I[2]] += q
+                else:
+                    self.grid_p[lane, I[0], I[1], I[2]] = self.grid_p[lane, I[0], I[1], I[2]] + q
         for c in ti.static(ti.grouped(ti.ndrange(2, 2, 2))):  # the 3^3 stencil spans <= 2 blocks per axis
             Ib = (base + 2 * c) // BLOCK
             self.active[b, Ib[0], Ib[1], Ib[2]] = 1
@@ -355,14 +431,16 @@ class Engine:
                         vel = ti.Vector([self.fork_state[row, b, FS_VEL + a] for a in ti.static(range(3))])
                         om = ti.Vector([self.fork_state[row, b, FS_OMEGA + a] for a in ti.static(range(3))])
                         v_obj = vel + om.cross(d)
-                        # A blade moving along its own faces (cutting) pushes the food aside at
-                        # its speed, as a wedge of 45 deg half-angle would: without it, nodes
-                        # whose normals are perpendicular to the motion would let a thin blade
-                        # pass through the food instead of splitting it.
+                        # Without side-aware transfers, a blade moving along its own faces
+                        # (cutting) pushes the food aside at its speed, as a wedge of 45 deg
+                        # half-angle would: else nodes whose normals are perpendicular to the
+                        # motion would let a thin blade pass through the food instead of
+                        # splitting it. With them, the particle tags keep the sides apart and
+                        # the blade need not shove the food.
                         n_w = Rm @ nl
                         speed = v_obj.norm()
                         vn_min = 0.0
-                        if speed > 1e-6 and ti.abs(n_w.dot(v_obj)) < 0.5 * speed:
+                        if self.world[W_SIDE] == 0 and speed > 1e-6 and ti.abs(n_w.dot(v_obj)) < 0.5 * speed:
                             vn_min = speed
                         v_new = _coulomb(v, v_obj, n_w, self.fork_state[row, b, FS_MU], vn_min)
                         # impulse the node gives the fork = -(its momentum change), N s
@@ -427,10 +505,13 @@ class Engine:
         inv_dx = 1.0 / dx
         I3 = ti.Matrix.identity(ti.f32, 3)
         # ---- P2G: constitutive update, then scatter momentum and mass -----------------
+        side_aware = self.world[W_SIDE] > 0
         for p in range(n_particles):
             b = p // n_per_copy
             if self.live[b] == 0:
                 continue
+            if side_aware:
+                self._update_side(p, b, row)
             mi = self.mat[p]
             kind = self.mat_kind[mi]
             par = self.mat_par[mi]
@@ -471,6 +552,12 @@ class Engine:
                         if kind == VISCOPLASTIC:
                             hencky = 1
                             s = _herschel_bulkley(s, par, dt)
+                    if self.cut[p] != 0:
+                        # A cut surface carries no shear and no tension: what is left of it
+                        # resists compression only (its volume, kept: clipping the stretches
+                        # of a nearly incompressible food would build a spurious pressure).
+                        Jc = ti.min(ti.abs(s[0] * s[1] * s[2]), 1.0)
+                        s = ti.Vector([1.0, 1.0, 1.0]) * ti.pow(Jc, 1.0 / 3.0)
                     Fn = U @ ti.Matrix([[s[0], 0, 0], [0, s[1], 0], [0, 0, s[2]]]) @ V.transpose()
                     self.F[p] = Fn
                     if hencky == 1:
@@ -496,12 +583,12 @@ class Engine:
                     p0 = b * n_per_copy + part * n_per_copy // self.parts
                     p1 = b * n_per_copy + (part + 1) * n_per_copy // self.parts
                     for p in range(p0, p1):
-                        self._scatter(p, b, lane, origin, inv_dx, dx, q_scale, False)
+                        self._scatter(p, b, lane, origin, inv_dx, dx, q_scale, row, False)
         else:
             for p in range(n_particles):
                 b = p // n_per_copy
                 if self.live[b] != 0:
-                    self._scatter(p, b, b * self.parts, origin, inv_dx, dx, q_scale, True)
+                    self._scatter(p, b, b * self.parts, origin, inv_dx, dx, q_scale, row, True)
 
         # ---- grid: momentum -> velocity, gravity, contacts, walls (active blocks only) --
         skin = self.world[W_SKIN]
@@ -529,15 +616,62 @@ class Engine:
             w = [0.5 * (1.5 - fx) ** 2, 0.75 - (fx - 1.0) ** 2, 0.5 * (fx - 0.5) ** 2]
             new_v = ti.Vector([0.0, 0.0, 0.0])
             new_C = ti.Matrix.zero(ti.f32, 3, 3)
+            s = self.side[p]
+            tip = ti.Vector([0.0, 0.0, 0.0])
+            Rm = ti.Matrix.identity(ti.f32, 3)
+            vel = ti.Vector([0.0, 0.0, 0.0])
+            om = ti.Vector([0.0, 0.0, 0.0])
+            n_w = ti.Vector([0.0, 0.0, 1.0])
+            v_proj = ti.Vector([0.0, 0.0, 0.0])
+            if s != 0:
+                tip = self._fork_tip(b, row)
+                Rm = self._fork_rot(b, row)
+                vel = self._fork_vel(b, row)
+                om = self._fork_omega(b, row)
+                n_w = Rm @ ti.Vector([0.0, ti.cast(s, ti.f32), 0.0])
+                # for nodes across the blade: the particle's own velocity against the blade
+                v_proj = _coulomb(self.v[p], vel + om.cross(self.x[p] - tip), n_w, self.fork_state[row, b, FS_MU], 0.0)
+            across = 0.0  # weight of the nodes across the blade
             for off in ti.static(ti.grouped(ti.ndrange(3, 3, 3))):
                 dpos = (off - fx) * dx
                 weight = w[off[0]][0] * w[off[1]][1] * w[off[2]][2]
                 I = base + off
                 gv = self.grid_v[b, I[0], I[1], I[2]]
-                new_v += weight * gv
-                new_C += weight * gv.outer_product(dpos)
+                other = 0
+                if s != 0:
+                    other = self._other_side(origin + I * dx, tip, Rm, s)
+                if other == 1:
+                    new_v += weight * v_proj
+                    across += weight
+                else:
+                    new_v += weight * gv
+                    new_C += weight * gv.outer_product(dpos)
             new_C *= 4.0 * inv_dx * inv_dx
+            if across > 0:
+                new_C = ti.Matrix.zero(ti.f32, 3, 3)  # no affine field through the blade (CPIC)
             xn = self.x[p] + dt * new_v
+            if s != 0:
+                # No tunnelling: a tagged particle found inside the blade or beyond it is put
+                # back on its face, moving with the blade along the normal at most.
+                tip1 = tip + dt * vel
+                pl = Rm.transpose() @ (xn - tip1)
+                half = self.world[W_BLADE_HI + 1]
+                sf = ti.cast(s, ti.f32)
+                dv = across * (v_proj - self.v[p])  # what the blade gave the particle, m/s
+                if self._over_blade(pl) == 1 and sf * pl[1] < half:
+                    pl[1] = sf * half
+                    xn = tip1 + Rm @ pl
+                    vn = (new_v - vel - om.cross(xn - tip1)).dot(n_w)
+                    if vn < 0:
+                        new_v -= vn * n_w
+                        dv -= vn * n_w
+                # its reaction is the fork's: impulse and moment about the sensor origin, N s
+                mass = self.mat_par[self.mat[p]][0] * self.vol[p]
+                imp = -mass * dv
+                so = ti.Vector([self.fork_state[row, b, FS_SENSOR + a] for a in ti.static(range(3))])
+                arm = (self.x[p] - so).cross(imp)
+                wr = ti.Vector([imp[0], imp[1], imp[2], arm[0], arm[1], arm[2]]) * WRENCH_SCALE
+                self.wrench[b] += ti.cast(wr, ti.i64)
             speed = new_v.norm()
             if not (speed < v_max):  # also catches NaN
                 reason = 2
@@ -561,6 +695,8 @@ class Engine:
             self.C[p] = ti.Matrix.zero(ti.f32, 3, 3)
             self.F[p] = ti.Matrix.identity(ti.f32, 3)
             self.Jp[p] = 1.0
+            self.side[p] = 0
+            self.cut[p] = 0
             if self.mat_kind[self.mat[p]] == DRUCKER_PRAGER:
                 self.Jp[p] = 0.0
 

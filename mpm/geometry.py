@@ -47,9 +47,24 @@ def _default_fork_boxes() -> tuple[Box, ...]:
 
 @dataclass(frozen=True)
 class ForkShape:
-    """The fork as a union of boxes in the tip frame (at most 8 boxes)."""
+    """The fork as a union of boxes in the tip frame (at most 8 boxes).
+
+    Attributes:
+        boxes: the boxes (default: FLAIR's fork, four tines, the root bar, the neck).
+        n_blade: the first ``n_blade`` boxes form the blade sheet, the thin part that cuts (the
+            tines and the root bar that joins them; their gaps are narrower than any grid
+            cell, so the engine's side-aware transfers treat the row as one sheet).
+    """
 
     boxes: tuple[Box, ...] = field(default_factory=_default_fork_boxes)
+    n_blade: int = 5
+
+    def blade_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Tip-frame (lo (3,), hi (3,)) of the blade sheet, m."""
+        k = max(1, min(self.n_blade, len(self.boxes)))
+        c = np.array([b.center_m for b in self.boxes[:k]])
+        h = np.array([b.half_m for b in self.boxes[:k]])
+        return (c - h).min(axis=0), (c + h).max(axis=0)
 
     def bounding_radius_m(self) -> float:
         """Radius of a sphere about the tip-frame origin that contains every box, m."""

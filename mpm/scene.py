@@ -12,8 +12,8 @@ that origin.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
@@ -25,6 +25,7 @@ from .errors import MaterialError, SceneError, SimulationDiverged
 from .foods import FoodPreset
 from .geometry import ForkShape, PlateShape
 from .materials import Material, is_material
+from .plate_press import press_to_plate
 from .sensor import ForkDriver, Wrench, fork_state_row
 
 
@@ -70,12 +71,18 @@ class Scene:
             None -> 0.5 dx.
         fork_skin: the same for the fork, m; None -> dx, so that tines thinner than a cell
             still have grid nodes on both sides of them (a cut separates the food).
+        side_aware_fork: side-aware fork transfers (CPIC, Hu et al. 2018): a particle near the
+            fork's blade keeps the side it came from while it stays near, writes nothing to
+            grid nodes across the blade and reads, in their place, its own velocity projected
+            against the blade (with Coulomb friction), and cannot tunnel through it. Without it
+            food on both sides of a blade thinner than a cell shares grid velocities, and a cut
+            closes again behind the blade.
     """
 
     def __init__(
         self,
-        lower: Sequence[float],
-        upper: Sequence[float],
+        lower: Sequence[float] | np.ndarray,
+        upper: Sequence[float] | np.ndarray,
         dx: float = 0.004,
         arch: str = "auto",
         seed: int = 0,
@@ -86,6 +93,7 @@ class Scene:
         expected_speed_m_s: float = 0.5,
         contact_skin: float | None = None,
         fork_skin: float | None = None,
+        side_aware_fork: bool = True,
     ):
         self.lower = np.asarray(lower, dtype=float)
         self.upper = np.asarray(upper, dtype=float)
@@ -126,6 +134,12 @@ class Scene:
         self._world[E.W_SKIN] = self.contact_skin
         self.fork_skin = self.dx if fork_skin is None else float(fork_skin)
         self._world[E.W_FORK_SKIN] = self.fork_skin
+        self.side_aware_fork = bool(side_aware_fork)
+        # The band of tagged particles: a quadratic B-spline stencil reaches 1.5 cells, so a
+        # particle farther than that from the blade has no node across it.
+        self._world[E.W_SIDE_BAND] = 2.0 * self.dx
+        # The cut surface: particles within half a cell of the blade's mid-plane as it passes.
+        self._world[E.W_CUT_BAND] = 0.5 * self.dx
         self.plate: PlateShape | None = None
         self.fork_shape = ForkShape()
         self._fork_friction = 0.3
@@ -208,7 +222,7 @@ class Scene:
         else:
             mat = np.full(n, self._material_index(material))
         col = np.broadcast_to(np.asarray(color, dtype=float), (n, 3)).copy()
-        body = Body(len(self.bodies), name or getattr(material, "name", "body"), self._n, n)
+        body = Body(len(self.bodies), str(name or getattr(material, "name", None) or "body"), self._n, n)
         self._x.append(x)
         self._vol.append(vol)
         self._mat.append(mat)
@@ -301,7 +315,8 @@ class Scene:
         plate = plate or Plate()
         if not friction >= 0:
             raise SceneError(f"plate friction = {friction} must be >= 0")
-        shape = PlateShape(plate, rim_width_m, thickness_m, tuple(float(c) for c in center))
+        cx, cy, cz = (float(c) for c in center)
+        shape = PlateShape(plate, rim_width_m, thickness_m, (cx, cy, cz))
         self.plate = shape
         self._plate_offset = np.asarray(center, dtype=float)
         w = self._world
@@ -329,14 +344,20 @@ class Scene:
                 the end of the first substep at or after each multiple of 1 / ft_rate_hz
                 (so at most one per substep) and holds the mean wrench since the last one.
             shape: fork geometry (default: FLAIR fork, four tines and a neck).
+
+        A phase with ``plate_press_m`` set (a cut's stroke into a compliant plate) is played
+        deeper than planned, until the blade's whole lower edge reaches the plate surface
+        (:func:`mpm.plate_press.press_to_plate`).
         """
         plans = [plan] * self.batch if isinstance(plan, SkillPlan) else list(plan)
         if len(plans) != self.batch or not all(isinstance(p, SkillPlan) for p in plans):
             raise SceneError(f"add_fork needs one SkillPlan or {self.batch} of them (batch = {self.batch})")
-        if not ft_rate_hz > 0:
-            raise SceneError(f"ft_rate_hz = {ft_rate_hz} must be > 0")
         if shape is not None:
             self.fork_shape = shape
+        # A stroke into the (compliant) plate goes on until the blade's whole edge is down.
+        plans = [press_to_plate(p, self.fork_shape) for p in plans]
+        if not ft_rate_hz > 0:
+            raise SceneError(f"ft_rate_hz = {ft_rate_hz} must be > 0")
         if len(self.fork_shape.boxes) > E.MAX_FORK_BOXES:
             raise SceneError(f"a fork shape has at most {E.MAX_FORK_BOXES} boxes")
         self._fork_friction = float(friction)
@@ -352,6 +373,10 @@ class Scene:
         self._world[E.W_FORK_LO:E.W_FORK_LO + 3] = (c - h).min(0)
         self._world[E.W_FORK_HI:E.W_FORK_HI + 3] = (c + h).max(0)
         self._world[E.W_FORK_NBOX] = len(self.fork_shape.boxes)
+        blo, bhi = self.fork_shape.blade_bounds()
+        self._world[E.W_BLADE_LO:E.W_BLADE_LO + 3] = blo
+        self._world[E.W_BLADE_HI:E.W_BLADE_HI + 3] = bhi
+        self._world[E.W_SIDE] = 1.0 if self.side_aware_fork else 0.0
         if self._eng is not None:
             self._push_world()
             self._eng.reset_wrench()
@@ -588,7 +613,7 @@ class Scene:
         if not rows:
             z = np.zeros((0, 3))
             return Wrench(np.zeros(0), z, z, z, np.zeros(0, int), tuple(d.events) if d else ())
-        t, f, m, fw, k = zip(*rows)
+        t, f, m, fw, k = zip(*rows, strict=True)
         return Wrench(np.array(t), np.array(f), np.array(m), np.array(fw), np.array(k, int), tuple(d.events) if d else ())
 
     def freeze(self, copy: int) -> None:

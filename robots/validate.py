@@ -36,7 +36,10 @@ CLEARANCE_MARGIN_M = 0.02
 #: and plate, utensil vs arm): no penetration. The IK keeps ``robots.ik.IK_MIN_CLEARANCE_M`` so
 #: that an accepted plan clears this with room to spare.
 REQUIRED_CLEARANCE_M = 0.0
-MAX_INTENDED_PENETRATION_M = 0.01
+#: How much deeper than its phase's ``plate_press_m`` (0 when the phase declares none) a tine may
+#: touch into the plate in a contact phase, m: the skills' fork model and the utensil's collision
+#: primitives differ by about this much. Outside contact phases tines must not touch the plate.
+PRESS_TOLERANCE_M = 0.002
 SAMPLE_DT_S = 0.01
 _TABLE, _PLATE, _TINES, _BODY = 0, 1, 2, 3
 
@@ -191,16 +194,19 @@ class Validator:
         c1, c2 = self._cat_id[G[:, 0]], self._cat_id[G[:, 1]]
         contact_phase = np.array([phases[i].contact for i in seg_phase[K]], dtype=bool)
         intended = ((c1 == _TINES) & (c2 == _PLATE)) | ((c1 == _PLATE) & (c2 == _TINES))
-        bad_tines = intended & (D < 0) & (~contact_phase | (-D > MAX_INTENDED_PENETRATION_M))
+        allowed = np.array([(phases[i].plate_press_m or 0.0) + PRESS_TOLERANCE_M for i in seg_phase[K]])
+        bad_tines = intended & (D < 0) & (~contact_phase | (-D > allowed))
         seen: set = set()
-        for j in np.nonzero(bad_tines)[0]:
+        bt = np.nonzero(bad_tines)[0]
+        for j in bt[np.argsort(D[bt], kind="stable")]:  # each phase reported by its deepest touch
             key = ("tines-plate", int(seg_phase[K[j]]))
             if key in seen:
                 continue
             seen.add(key)
             g1, g2, dist, t = int(G[j, 0]), int(G[j, 1]), float(D[j]), float(ts[K[j]])
             why = ("outside a contact phase" if not contact_phase[j]
-                   else f"{-1e3 * dist:.1f} mm deep (allowed {1e3 * MAX_INTENDED_PENETRATION_M:.0f} mm)")
+                   else f"{-1e3 * dist:.1f} mm deep (allowed: the phase's press {1e3 * (phases[int(seg_phase[K[j]])].plate_press_m or 0.0):.1f} mm "
+                        f"+ {1e3 * PRESS_TOLERANCE_M:.0f} mm)")
             violations.append(Violation("collision", f"t={t:.2f} s: tines touch the plate "
                                         f"({self._names[g1]} / {self._names[g2]}) {why}", t_s=t, value=dist, limit=0.0))
         other = ~intended

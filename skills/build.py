@@ -35,7 +35,7 @@ class Key:
     pitch: float = 0.0
     roll: float = 0.0
 
-    def moved(self, pos=None, frame=None, pitch=None, roll=None) -> "Key":
+    def moved(self, pos=None, frame=None, pitch=None, roll=None) -> Key:
         """A copy with some fields replaced."""
         return Key(np.asarray(self.pos if pos is None else pos, dtype=float),
                    np.asarray(self.frame if frame is None else frame, dtype=float),
@@ -46,7 +46,7 @@ class Key:
         """(4,) tip orientation."""
         return tip_quat(self.frame, self.pitch, self.roll)
 
-    def over_plate(self, x: float, y: float, clearance_m: float) -> "Key":
+    def over_plate(self, x: float, y: float, clearance_m: float) -> Key:
         """This key moved to (x, y) at the height where the fork's lowest point is
         ``clearance_m`` above the plate surface (negative: pressed into it)."""
         return self.moved(pos=[x, y, clearance_m - fork_lowest_offset(self.quat)])
@@ -71,7 +71,7 @@ class PhaseBuilder:
 
     def move(self, name: str, keys: list[Key], speed_m_s: float, limit_force_n: float,
              end_force_n: float | None = None, contact: bool = False, angular_speed_rad_s: float = 1.0,
-             dwell_s: float = 0.0) -> "PhaseBuilder":
+             dwell_s: float = 0.0, plate_press_m: float | None = None) -> PhaseBuilder:
         """Append a phase moving through ``keys`` from the current key.
 
         The first phase of a plan also holds its start key as its first sample. Each segment's
@@ -106,7 +106,7 @@ class PhaseBuilder:
             frames = slerp(a.frame, b.frame, w)
             pw = a.pitch + w * (b.pitch - a.pitch)
             rw = a.roll + w * (b.roll - a.roll)
-            qs.extend(tip_quat(f, p, r) for f, p, r in zip(frames, pw, rw))
+            qs.extend(tip_quat(f, p, r) for f, p, r in zip(frames, pw, rw, strict=True))
             pitch.extend(pw)
             roll.extend(rw)
             t += dur
@@ -119,7 +119,8 @@ class PhaseBuilder:
             roll.append(a.roll)
             t += dwell_s
         self.phases.append(Phase(name, np.array(ts), np.array(ps), np.array(qs), np.array(pitch), np.array(roll),
-                                 limit_force_n=limit_force_n, end_force_n=end_force_n, contact=contact))
+                                 limit_force_n=limit_force_n, end_force_n=end_force_n, contact=contact,
+                                 plate_press_m=plate_press_m))
         self.t = t + 0.02  # phases are separated in time: the next starts after this one ends
         self.key = a
         return self

@@ -17,10 +17,12 @@ orientation quaternions are (w, x, y, z) of the tip frame described in :mod:`ski
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Iterable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -60,6 +62,11 @@ class Phase:
         end_force_n: force magnitude that ends the phase early, N, or None.
         contact: True for phases in which the tip must follow its path closely (food contact):
             robots check tip-path deviation there.
+        plate_press_m: None, or how far the phase presses the tines below the plate surface at
+            its deepest, m (>= 0; a cut's stroke into FLAIR's compliant silicone plate). Robots
+            accept tine-plate penetration up to this press in the phase, and no more; the MPM
+            plate, rigid to the food but not to the fork, lets the simulated blade go on down
+            until its whole lower edge reaches the plate (``mpm.Scene.add_fork``).
     """
 
     name: str
@@ -71,6 +78,7 @@ class Phase:
     limit_force_n: float
     end_force_n: float | None = None
     contact: bool = False
+    plate_press_m: float | None = None
 
     def __post_init__(self) -> None:
         n = self.name
@@ -111,6 +119,11 @@ class Phase:
         if self.end_force_n is not None:
             object.__setattr__(self, "end_force_n", float(self.end_force_n))
         object.__setattr__(self, "contact", bool(self.contact))
+        if self.plate_press_m is not None:
+            pp = self.plate_press_m
+            if not (isinstance(pp, (int, float)) and math.isfinite(pp) and pp >= 0):
+                raise PlanFormatError(f"phase {n!r} plate_press_m = {pp!r} must be None or a depth >= 0 m")
+            object.__setattr__(self, "plate_press_m", float(pp))
 
     @property
     def n(self) -> int:
@@ -127,6 +140,7 @@ class Phase:
             "contact": self.contact,
             "limit_force_n": self.limit_force_n,
             "end_force_n": self.end_force_n,
+            "plate_press_m": self.plate_press_m,
             "t_s": self.t_s.tolist(),
             "tip_pos_m": self.tip_pos_m.tolist(),
             "tip_quat": self.tip_quat.tolist(),
@@ -135,7 +149,7 @@ class Phase:
         }
 
     @classmethod
-    def from_dict(cls, d: dict) -> "Phase":
+    def from_dict(cls, d: dict) -> Phase:
         try:
             return cls(
                 name=str(d["name"]),
@@ -147,17 +161,19 @@ class Phase:
                 limit_force_n=d["limit_force_n"],
                 end_force_n=d.get("end_force_n"),
                 contact=bool(d.get("contact", False)),
+                plate_press_m=d.get("plate_press_m"),
             )
         except KeyError as e:
             raise PlanFormatError(f"phase {d.get('name', '?')!r} is missing the key {e.args[0]!r}") from None
 
-    def equals(self, other: "Phase") -> bool:
+    def equals(self, other: Phase) -> bool:
         """Exact equality of every field and sample."""
         return (
             self.name == other.name
             and self.contact == other.contact
             and self.limit_force_n == other.limit_force_n
             and self.end_force_n == other.end_force_n
+            and self.plate_press_m == other.plate_press_m
             and all(
                 np.array_equal(getattr(self, k), getattr(other, k))
                 for k in ("t_s", "tip_pos_m", "tip_quat", "pitch_rad", "roll_rad")
@@ -264,11 +280,10 @@ class SkillPlan:
         roll = (1 - f) * s["roll_rad"][i] + f * s["roll_rad"][j]
         return PlanSample(float(t_s), self.phase_index_at(t_s), pos, q, float(pitch), float(roll))
 
-    def shifted(self, dt_s: float) -> "SkillPlan":
+    def shifted(self, dt_s: float) -> SkillPlan:
         """The same plan with every time shifted by dt_s (to chain plans)."""
         phases = tuple(
-            Phase(p.name, p.t_s + dt_s, p.tip_pos_m, p.tip_quat, p.pitch_rad, p.roll_rad,
-                  p.limit_force_n, p.end_force_n, p.contact)
+            dataclasses.replace(p, t_s=p.t_s + dt_s)
             for p in self.phases
         )
         return SkillPlan(self.skill, phases, dict(self.params), self.plate, self.food)
@@ -290,7 +305,7 @@ class SkillPlan:
         return json.dumps(self.to_dict(), indent=indent, allow_nan=False)
 
     @classmethod
-    def from_dict(cls, d: dict) -> "SkillPlan":
+    def from_dict(cls, d: dict) -> SkillPlan:
         if not isinstance(d, dict) or d.get("type") != "SkillPlan":
             raise PlanFormatError("not a SkillPlan: the JSON object needs \"type\": \"SkillPlan\"")
         v = d.get("schema_version")
@@ -309,14 +324,14 @@ class SkillPlan:
             raise PlanFormatError(f"SkillPlan is missing the key {e.args[0]!r}") from None
 
     @classmethod
-    def from_json(cls, text: str) -> "SkillPlan":
+    def from_json(cls, text: str) -> SkillPlan:
         try:
             d = json.loads(text)
         except json.JSONDecodeError as e:
             raise PlanFormatError(f"SkillPlan JSON is malformed: {e}") from None
         return cls.from_dict(d)
 
-    def equals(self, other: "SkillPlan") -> bool:
+    def equals(self, other: SkillPlan) -> bool:
         """Exact equality (every sample bit for bit)."""
         return (
             self.skill == other.skill
@@ -324,7 +339,7 @@ class SkillPlan:
             and self.plate == other.plate
             and self.food == other.food
             and len(self.phases) == len(other.phases)
-            and all(a.equals(b) for a, b in zip(self.phases, other.phases))
+            and all(a.equals(b) for a, b in zip(self.phases, other.phases, strict=True))
         )
 
 

@@ -13,7 +13,7 @@ from typing import ClassVar
 import numpy as np
 
 from .acquisition import APPROACH_LIMIT_N, CONTACT_LIMIT_N, DIP_PITCH_RAD, EXTRACT_LIMIT_N, PLATE_CLEARANCE_M
-from .base import Range, Skill, SkillKind, dir2, frame_down, half_extent_along, rim_distance, toward_robot, unit, xy3
+from .base import Range, Skill, SkillKind, dir2, frame_down, half_extent_along, rim_distance, toward_robot, xy3
 from .build import Key, PhaseBuilder
 from .errors import ParameterError
 from .food import FoodItem, Plate
@@ -73,7 +73,7 @@ class Push(Skill):
                                  f"limit_force_n = {self.limit_force_n} N")
 
     @classmethod
-    def for_food(cls, food: FoodItem, plate: Plate) -> "Push":
+    def for_food(cls, food: FoodItem, plate: Plate) -> Push:
         d = np.array(cls.direction)
         h = half_extent_along(food, d)
         start = food.xy - d * (h + GAP_M)
@@ -187,7 +187,7 @@ class Cut(Skill):
     flick_m: float = 0.02
 
     @classmethod
-    def for_food(cls, food: FoodItem, plate: Plate, piece_length_m: float = 0.025) -> "Cut":
+    def for_food(cls, food: FoodItem, plate: Plate, piece_length_m: float = 0.025) -> Cut:
         m = food.major_axis[:2]
         L, W = food.extent_m
         near = m if float(m @ toward_robot(plate)) > 0 else -m
@@ -224,14 +224,16 @@ class Cut(Skill):
         k0 = above.moved(pos=above.pos + [0, 0, self.approach_height_m])
         b = PhaseBuilder(k0)
         b.move("approach", [above], 0.06, APPROACH_LIMIT_N, angular_speed_rad_s=0.8)
-        b.move("cut", [bottom], self.cut_speed_m_s, CONTACT_LIMIT_N, contact=True)
+        press = max(0.0, self.depth_below_plate_m - PLATE_CLEARANCE_M)
+        b.move("cut", [bottom], self.cut_speed_m_s, CONTACT_LIMIT_N, contact=True, plate_press_m=press)
         n = np.array([-line[1], line[0], 0.0])  # across the cut line: the flick direction
         out = np.asarray(self.point_xy) - food.xy
         if float(n[:2] @ out) < 0 and float(np.linalg.norm(out)) > 1e-6:
             n = -n  # move the piece away from the rest of the item, which separates them
         flick_xy = b.key.pos[:2] + n[:2] * self.flick_m
         flicked = b.key.moved(roll=math.pi / 2 + self.tilt_rad).over_plate(flick_xy[0], flick_xy[1], PLATE_CLEARANCE_M + 0.002)
-        b.move("flick", [flicked], 0.05, CONTACT_LIMIT_N, contact=True, angular_speed_rad_s=0.8)
+        # The flick starts where the stroke ended, pressed into the plate, and rises from there.
+        b.move("flick", [flicked], 0.05, CONTACT_LIMIT_N, contact=True, angular_speed_rad_s=0.8, plate_press_m=press)
         b.move("retreat", [b.key.moved(pos=b.key.pos + [0, 0, 0.035])], 0.06, EXTRACT_LIMIT_N)
         return self._plan(b.phases, food, plate)
 
@@ -274,19 +276,16 @@ class Flip(Skill):
     pitch_rad: float = DIP_PITCH_RAD
 
     @classmethod
-    def for_food(cls, food: FoodItem, plate: Plate) -> "Flip":
+    def for_food(cls, food: FoodItem, plate: Plate) -> Flip:
         m = food.major_axis[:2]
         out = food.xy if np.linalg.norm(food.xy) > 0.01 else -toward_robot(plate)
         m = m if float(m @ out) >= 0 else -m
         n = np.array([-m[1], m[0]])
         W = food.extent_m[1]
-        best = None
-        for s in (n, -n):  # s: sweep direction; the fork starts on the -s side of the item
-            start = food.xy - s * (W / 2 + GAP_M)
-            room = float(plate.radius_m - np.linalg.norm(start))
-            if best is None or room > best[0]:
-                best = (room, start, s)
-        _, start, s = best
+        # s: sweep direction; the fork starts on the -s side of the item, the side with more room
+        starts = [(float(plate.radius_m - np.linalg.norm(food.xy - s * (W / 2 + GAP_M))), food.xy - s * (W / 2 + GAP_M), s)
+                  for s in (n, -n)]
+        _, start, s = max(starts, key=lambda c: c[0])
         return cls(start_xy=tuple(start), tine_dir_rad=math.atan2(m[1], m[0]), sweep_dir_rad=math.atan2(s[1], s[0]),
                    sweep_m=float(np.clip(W + 0.02, 0.01, 0.12)))
 
@@ -298,6 +297,7 @@ class Flip(Skill):
                                        tine_dir_rad=pick(self.tine_dir_rad, d.tine_dir_rad),
                                        sweep_dir_rad=pick(self.sweep_dir_rad, d.sweep_dir_rad),
                                        sweep_m=pick(self.sweep_m, d.sweep_m)).plan(food, plate)
+        assert self.sweep_dir_rad is not None and self.tine_dir_rad is not None  # derived above
         s = dir2(self.sweep_dir_rad)
         # Pitching tilts the tines toward the frame's face normal: make that the tine direction.
         F = frame_down(dir2(self.tine_dir_rad))

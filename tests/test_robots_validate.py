@@ -97,3 +97,37 @@ def test_report_says_why_in_summary():
     rep = robots.validate(r, vertical_plan(x=1.5))
     text = rep.summary()
     assert "INFEASIBLE" in text and "unreachable" in text
+
+
+def _pressed_cut(robot, depth_m):
+    import dataclasses
+
+    from robots.validation_cases import food_at
+
+    food = food_at("cut", 0.0, 0.0, 0.0)
+    cut = dataclasses.replace(skills.get("cut").for_food(food, robot.plate), depth_below_plate_m=depth_m)
+    return cut.plan(food, robot.plate)
+
+
+def test_a_declared_press_into_the_plate_is_accepted_and_no_more():
+    """FLAIR presses its cut 9 mm into a compliant plate: the plan declares the tines' press
+    (plate_press_m), validation accepts exactly that, and the same motion without the
+    declaration is a collision with the plate."""
+    import dataclasses
+
+    r = robots.load("kinova_gen3_7dof")
+    plan = _pressed_cut(r, 0.009)
+    press = {p.name: p.plate_press_m for p in plan.phases}
+    assert press["cut"] == pytest.approx(0.007) and press["flick"] == pytest.approx(0.007)
+    rep = robots.validate(r, plan)
+    assert rep.feasible, rep.reasons
+    undeclared = skills.SkillPlan(plan.skill, tuple(dataclasses.replace(p, plate_press_m=None) for p in plan.phases),
+                                  plan.params, plan.plate, plan.food)
+    rep = robots.validate(r, undeclared)
+    assert not rep.feasible
+    assert any("tines touch the plate" in s and "7.0 mm deep" in s for s in rep.reasons), rep.reasons
+    # Declared shallower than it goes: rejected by the difference, not by rounding.
+    shallow = skills.SkillPlan(plan.skill, tuple(
+        dataclasses.replace(p, plate_press_m=0.003 if p.plate_press_m is not None else None) for p in plan.phases),
+        plan.params, plan.plate, plan.food)
+    assert not robots.validate(r, shallow).feasible
