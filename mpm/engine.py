@@ -33,8 +33,9 @@ NO_BAD = 2**31 - 1  # `bad` when no particle diverged
 BLOCK = 4  # grid nodes per side of an activity block (grid buckets are multiples of 16)
 
 # fork_state layout (per copy): tip position (3) | tip rotation, row-major (9) |
-# tip linear velocity (3) | angular velocity (3) | sensor origin (3) | active | friction | -
-FS_POS, FS_ROT, FS_VEL, FS_OMEGA, FS_SENSOR, FS_ACTIVE, FS_MU = 0, 3, 12, 15, 18, 21, 22
+# tip linear velocity (3) | angular velocity (3) | sensor origin (3) | active | friction |
+# cutting (1 while the plan's phase is a stroke into the plate: a cut, which leaves a crack)
+FS_POS, FS_ROT, FS_VEL, FS_OMEGA, FS_SENSOR, FS_ACTIVE, FS_MU, FS_CUTTING = 0, 3, 12, 15, 18, 21, 22, 23
 
 # world layout: ground z, ground friction, has ground | plate centre (3), radius, rim width,
 # rim height, thickness, friction, has plate | contact skin | fork bounding radius, number of
@@ -46,7 +47,6 @@ W_FORK_LO, W_FORK_HI = 16, 19  # tip-frame bounding box of the fork boxes, m
 # side-aware transfers (CPIC): on/off, band half-width (m), the blade sheet's tip-frame box:
 # lo (3), hi (3) (the tines: x across the row, y the face normal, z along the tines)
 W_SIDE, W_SIDE_BAND, W_BLADE_LO, W_BLADE_HI = 24, 25, 26, 29
-W_CUT_BAND = 23  # a particle this close to the blade's mid-plane, over it, is cut, m
 WORLD = 32
 
 
@@ -264,12 +264,13 @@ class Engine:
         # the side of the fork's blade the particle is on while it is near the blade (+1 / -1 in
         # the tip frame's y, the tines' face normal), 0 elsewhere (CPIC's particle tag)
         self.side = ti.field(ti.i32)
-        # 1 once the blade's sheet has passed through the particle: the cut surface, which
-        # carries no tension from then on (so the two sides cannot weld back once the blade
-        # has gone by and they share grid nodes again)
-        self.cut = ti.field(ti.i32)
+        # The crack a passing blade left: the particle's side (+1 / -1, 0 for none) of the plane
+        # (unit normal (3), offset (1): n . x = d, scene frame) where the blade cut past it. It
+        # stays after the blade has gone, so that the halves do not share grid nodes again.
+        self.crack_side = ti.field(ti.i32)
+        self.crack = ti.Vector.field(4, ti.f32)
         fb.dense(ti.i, capacity).place(self.x, self.v, self.C, self.F, self.Jp, self.vol, self.mat, self.A, self.side,
-                                       self.cut)
+                                       self.crack_side, self.crack)
         # -- grid (K copies) -----------------------------------------------------------
         self.grid_p = ti.Vector.field(4, ti.i64)  # fixed-point momentum (3) and mass, per part
         self.grid_v = ti.Vector.field(3, ti.f32)  # node velocity after the grid step, m/s
@@ -335,7 +336,14 @@ class Engine:
     def _update_side(self, p, b, row):
         """CPIC's particle tag: a particle over the blade and within the band takes the side it
         is on when it arrives and keeps it while it stays (so it cannot tunnel through the
-        blade); elsewhere it has none."""
+        blade); elsewhere it has none. A crack the particle has crossed (pushed back over the
+        plane it was cut along by more than a quarter cell) no longer separates it."""
+        cs = self.crack_side[p]
+        if cs != 0:
+            c = self.crack[p]
+            dist = (c[0] * self.x[p][0] + c[1] * self.x[p][1] + c[2] * self.x[p][2] - c[3]) * ti.cast(cs, ti.f32)
+            if dist < -0.125 * self.world[W_SIDE_BAND]:
+                self.crack_side[p] = 0
         s = 0
         if self.fork_state[row, b, FS_ACTIVE] > 0:
             pl = self._fork_rot(b, row).transpose() @ (self.x[p] - self._fork_tip(b, row))
@@ -343,9 +351,30 @@ class Engine:
                 s = self.side[p]
                 if s == 0:
                     s = 1 if pl[1] >= 0 else -1
-                if ti.abs(pl[1]) < self.world[W_CUT_BAND]:
-                    self.cut[p] = 1
+                # A cutting stroke moving along the blade's own faces leaves a crack the particle
+                # remembers. (A blade moving along its normal pushes; a flip's slide under an
+                # item separates it from the plate, not from itself: neither leaves one.)
+                if self.crack_side[p] == 0 and self.fork_state[row, b, FS_CUTTING] > 0:
+                    Rm = self._fork_rot(b, row)
+                    tip = self._fork_tip(b, row)
+                    n_w = Rm @ ti.Vector([0.0, 1.0, 0.0])
+                    v_obj = self._fork_vel(b, row) + self._fork_omega(b, row).cross(self.x[p] - tip)
+                    speed = v_obj.norm()
+                    if speed > 1e-6 and ti.abs(n_w.dot(v_obj)) < 0.5 * speed:
+                        self.crack_side[p] = s
+                        self.crack[p] = ti.Vector([n_w[0], n_w[1], n_w[2], n_w.dot(tip)])
         self.side[p] = s
+
+    @ti.func
+    def _across_crack(self, p, xg):
+        """1 if the grid node at xg lies across particle p's crack plane from it."""
+        out = 0
+        cs = self.crack_side[p]
+        if cs != 0:
+            c = self.crack[p]
+            if (c[0] * xg[0] + c[1] * xg[1] + c[2] * xg[2] - c[3]) * ti.cast(cs, ti.f32) < 0:
+                out = 1
+        return out
 
     @ti.func
     def _other_side(self, xg, tip, Rm, s):
@@ -370,6 +399,7 @@ class Engine:
         aff_q = self.A[p] * q_scale
         m_q = mass * q_scale
         s = self.side[p]
+        cracked = self.crack_side[p] != 0
         tip = ti.Vector([0.0, 0.0, 0.0])
         Rm = ti.Matrix.identity(ti.f32, 3)
         if s != 0:
@@ -384,6 +414,8 @@ class Engine:
             skip = 0
             if s != 0:  # a tagged particle writes nothing to nodes across the blade
                 skip = self._other_side(origin + I * dx, tip, Rm, s)
+            if cracked and skip == 0:  # nor across the crack it was cut along
+                skip = self._across_crack(p, origin + I * dx)
             if skip == 0:
                 if ti.static(atomic):
                     self.grid_p[lane, I[0], I[1], I[2]] += q
@@ -552,12 +584,6 @@ class Engine:
                         if kind == VISCOPLASTIC:
                             hencky = 1
                             s = _herschel_bulkley(s, par, dt)
-                    if self.cut[p] != 0:
-                        # A cut surface carries no shear and no tension: what is left of it
-                        # resists compression only (its volume, kept: clipping the stretches
-                        # of a nearly incompressible food would build a spurious pressure).
-                        Jc = ti.min(ti.abs(s[0] * s[1] * s[2]), 1.0)
-                        s = ti.Vector([1.0, 1.0, 1.0]) * ti.pow(Jc, 1.0 / 3.0)
                     Fn = U @ ti.Matrix([[s[0], 0, 0], [0, s[1], 0], [0, 0, s[2]]]) @ V.transpose()
                     self.F[p] = Fn
                     if hencky == 1:
@@ -617,6 +643,7 @@ class Engine:
             new_v = ti.Vector([0.0, 0.0, 0.0])
             new_C = ti.Matrix.zero(ti.f32, 3, 3)
             s = self.side[p]
+            cracked = self.crack_side[p] != 0
             tip = ti.Vector([0.0, 0.0, 0.0])
             Rm = ti.Matrix.identity(ti.f32, 3)
             vel = ti.Vector([0.0, 0.0, 0.0])
@@ -643,6 +670,8 @@ class Engine:
                 if other == 1:
                     new_v += weight * v_proj
                     across += weight
+                elif cracked and self._across_crack(p, origin + I * dx) == 1:
+                    new_v += weight * self.v[p]  # across a crack: its own velocity, a free surface
                 else:
                     new_v += weight * gv
                     new_C += weight * gv.outer_product(dpos)
@@ -696,7 +725,8 @@ class Engine:
             self.F[p] = ti.Matrix.identity(ti.f32, 3)
             self.Jp[p] = 1.0
             self.side[p] = 0
-            self.cut[p] = 0
+            self.crack_side[p] = 0
+            self.crack[p] = ti.Vector([0.0, 0.0, 0.0, 0.0])
             if self.mat_kind[self.mat[p]] == DRUCKER_PRAGER:
                 self.Jp[p] = 0.0
 

@@ -74,9 +74,11 @@ class Scene:
         side_aware_fork: side-aware fork transfers (CPIC, Hu et al. 2018): a particle near the
             fork's blade keeps the side it came from while it stays near, writes nothing to
             grid nodes across the blade and reads, in their place, its own velocity projected
-            against the blade (with Coulomb friction), and cannot tunnel through it. Without it
-            food on both sides of a blade thinner than a cell shares grid velocities, and a cut
-            closes again behind the blade.
+            against the blade (with Coulomb friction), and cannot tunnel through it. Where a
+            stroke into the plate (a cut: ``Phase.plate_press_m`` set) moved the blade along its
+            faces, the particle also remembers the plane it was cut along and keeps to its side
+            of it after the blade has gone: the crack stays open. Without it food on both sides of a blade thinner than a cell
+            shares grid velocities, and a cut closes again behind the blade.
     """
 
     def __init__(
@@ -138,8 +140,6 @@ class Scene:
         # The band of tagged particles: a quadratic B-spline stencil reaches 1.5 cells, so a
         # particle farther than that from the blade has no node across it.
         self._world[E.W_SIDE_BAND] = 2.0 * self.dx
-        # The cut surface: particles within half a cell of the blade's mid-plane as it passes.
-        self._world[E.W_CUT_BAND] = 0.5 * self.dx
         self.plate: PlateShape | None = None
         self.fork_shape = ForkShape()
         self._fork_friction = 0.3
@@ -489,7 +489,9 @@ class Scene:
         for c, d in enumerate(self._drivers):
             if d is not None and self._live[c]:
                 pose, v, w = d.motion(t, self._dt)  # type: ignore[arg-type]
-                rows[c] = fork_state_row(pose, v, w, self._fork_friction, True)
+                # A stroke into the plate (a cut's) is the only motion that leaves a crack.
+                cutting = d.plan.phases[d.phase_index(t)].plate_press_m is not None
+                rows[c] = fork_state_row(pose, v, w, self._fork_friction, True, cutting)
         return rows
 
     def _sample_ft(self, t: float) -> None:

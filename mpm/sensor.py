@@ -158,7 +158,8 @@ class ForkDriver:
             self._cache = {}
 
 
-def fork_state_row(pose: ForkPose, v: np.ndarray, w: np.ndarray, friction: float, active: bool) -> np.ndarray:
+def fork_state_row(pose: ForkPose, v: np.ndarray, w: np.ndarray, friction: float, active: bool,
+                   cutting: bool = False) -> np.ndarray:
     """The engine's FS_* layout for one copy (see :mod:`mpm.engine`)."""
     row = np.zeros(24, dtype=np.float32)
     row[0:3] = pose.tip_pos_m
@@ -168,4 +169,5 @@ def fork_state_row(pose: ForkPose, v: np.ndarray, w: np.ndarray, friction: float
     row[18:21] = pose.sensor_T[:3, 3]
     row[21] = 1.0 if active else 0.0
     row[22] = friction
+    row[23] = 1.0 if cutting else 0.0
     return row

@@ -181,3 +181,37 @@ def test_a_flip_that_leaves_a_block_whole_does_not_win():
     seen = cake.outcome_items["flip"]
     assert not seen.bite_sized and seen.volume_m3 > 1e-4  # the slab itself, found again
     assert cake.decision.success_after <= cake.decision.success_before + 0.05
+
+
+def _block(xy, size_m) -> np.ndarray:
+    L, W, H = size_m
+    return _lattice((xy[0] - L / 2, xy[1] - W / 2, 0.0), (xy[0] + L / 2, xy[1] + W / 2, H))
+
+
+@pytest.mark.parametrize("food,size_m", [("jello", (0.06, 0.03, 0.02)), ("banana", (0.06, 0.03, 0.02))])
+def test_cut_wins_for_a_block_too_large_for_a_bite(food, size_m):
+    """A 6 cm long jello block, and a banana trunk of the same size, in the middle of the plate:
+    too long for a bite (FLAIR cuts anything longer than 53 mm), so the prior gives them skewer
+    0.35 / 0.40. (A 3 cm tall trunk is not covered yet: the MPM unit experiment splits it, but in
+    the loop its pieces were thrown apart; see the README's status.)
+    The cut, simulated at the loop's resolution, flicks a bite-sized piece clear of the rest;
+    re-segmented, the outcome holds two items of the food, the piece bite-sized and isolated,
+    and the re-prediction is the piece's. A push along the block (the other candidate here)
+    only moves it to the rim whole."""
+    pos = _block((0.0, 0.0), size_m)
+    obs = _observe(food, pos)
+    res = run_plate(obs, LoopConfig(arch="cpu", quality="fast", candidates=("push_pos_x", "cut")), plate=PLATE)
+    (r,) = res.items
+    assert (r.item.food_class, r.item.bite_sized) == (food, False)
+    d = r.decision
+    assert d.simulated and d.success_before < 0.5
+    assert [s.skill for s in d.steps][0] == "cut", [(c.action, c.best) for c in d.candidates]
+    piece = r.outcome_items["cut"]
+    assert piece.bite_sized and piece.food_class == food
+    assert d.success_after > d.success_before + 0.2
+    o = r.outcomes["cut"]
+    seen = perception.segment(perception.Observation(o.rgb, o.depth, obs.K, obs.camera_pose, o.particle_spacing_m))
+    assert sum(i.label == food for i in seen) == 2, [i.label for i in seen]
+    push = next(c for c in d.candidates if c.action == "push_pos_x")
+    assert push.best < d.success_after
+    _assert_chosen_skills_validated(res)

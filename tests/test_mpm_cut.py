@@ -144,8 +144,9 @@ def test_the_cut_skill_separates_a_bite_sized_piece(food, seed):
     pose = s.fork_pose()
     local = (x1 - pose.tip_pos_m) @ pose.tip_R
     assert np.all(s.fork_shape.sdf_local(local) > -1e-4)
-    # The blade cut rather than shoved: right after the stroke the rest has barely moved.
-    moved = np.linalg.norm(after[side == 2].mean(axis=0) - x0[side == 2].mean(axis=0))
+    # The blade cut rather than shoved: right after the stroke the rest has barely moved
+    # sideways (the old wedge contact pushed it 14 mm away from the blade).
+    moved = np.linalg.norm(after[side == 2].mean(axis=0)[:2] - x0[side == 2].mean(axis=0)[:2])
     assert moved < 0.004, moved
 
 
@@ -204,4 +205,4 @@ def test_the_split_on_the_full_quality_grid_matches_the_fast_one():
         centroids[quality] = (x1[side == 1].mean(axis=0), x1[side == 2].mean(axis=0))
     for k in range(2):
         gap = np.linalg.norm(centroids[Quality.FAST][k][:2] - centroids[Quality.FULL][k][:2])
-        assert gap < 0.006, (k, gap)
+        assert gap < 1.5 * Quality.FAST.settings.dx_m, (k, gap)  # within a cell and a half of the fast grid

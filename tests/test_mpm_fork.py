@@ -1,6 +1,7 @@
 """The fork driven by a SkillPlan: push with the F/T stop, cut, flip; sensor kinematics."""
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -98,7 +99,8 @@ def test_cut_splits_a_block_into_two_pieces():
     yt, zb = 0.02, 0.009  # tip y; tip height at the bottom (the 19 mm tine row is vertical)
     plan = skills.SkillPlan("cut", (
         _phase("approach", [0.0, 0.05], [[0, yt, 0.045], [0, yt, 0.035]], ON_SIDE_ALONG_Y, roll=math.pi / 2),
-        _phase("cut", [0.06, 0.29], [[0, yt, 0.035], [0, yt, zb]], ON_SIDE_ALONG_Y, contact=True, roll=math.pi / 2),
+        dataclasses.replace(_phase("cut", [0.06, 0.29], [[0, yt, 0.035], [0, yt, zb]], ON_SIDE_ALONG_Y, contact=True,
+                                   roll=math.pi / 2), plate_press_m=0.0),  # a cut's stroke (leaves a crack)
         _phase("flick", [0.32, 0.42], [[0, yt, zb], [0.02, yt, zb]], ON_SIDE_ALONG_Y, contact=True, roll=math.pi / 2),
         _phase("retreat", [0.45, 0.5], [[0.02, yt, zb], [0.02, yt, 0.05]], ON_SIDE_ALONG_Y, roll=math.pi / 2),
     ), plate=plate)
