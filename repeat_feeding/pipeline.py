@@ -10,7 +10,7 @@ from __future__ import annotations
 import enum
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
@@ -29,6 +29,9 @@ PLAN_SCHEMA_VERSION = 1
 #: class and its centroid lies within this distance of the target's simulated particles (a cut
 #: makes two pieces nearby), m.
 MATCH_RADIUS_M = 0.04
+#: ... or when it lies within this distance of one of the target's particles (a corner cut off a
+#: large item lies further from the item's centroid than MATCH_RADIUS_M, but on its particles), m.
+ON_ITEM_RADIUS_M = 0.008
 
 
 @dataclass(frozen=True)
@@ -135,6 +138,17 @@ def plan_key(skill: str, after: str | None) -> str:
     return skill if after is None else f"{skill}@after:{after}"
 
 
+def skill_plan(skill: str, food: FoodItem, plate: Plate, neighbours: Sequence[FoodItem] = ()) -> SkillPlan:
+    """The plan of ``skill`` with parameters derived for ``food`` on ``plate`` (the other items
+    of the plate as ``neighbours``): what the loop simulates, validates and executes."""
+    return skills.get(skill).for_food(food, plate, neighbours=neighbours).plan(food, plate)
+
+
+def neighbours_of(items: Sequence[FoodItem], index: int) -> tuple[FoodItem, ...]:
+    """Every item of the plate but ``items[index]``."""
+    return tuple(it for k, it in enumerate(items) if k != index)
+
+
 def _after(d: Decision, step) -> str | None:
     if step.purpose is not SkillKind.ACQUISITION:
         return None
@@ -196,10 +210,13 @@ def run_plate(observation, config: LoopConfig, plate: Plate | None = None,
     for i, item in enumerate(items):
         res = ItemResult(item, Decision(direct[i], ()))
 
-        def validate_skill(skill: str, after: str | None, _res=res, _item=item) -> str | None:
+        def validate_skill(skill: str, after: str | None, _res=res, _item=item, _i=i) -> str | None:
             food = _res.outcome_items.get(after, _item) if after else _item
             t0 = time.perf_counter()
-            plan = skills.get(skill).for_food(food, plate).plan(food, plate)
+            # the plan simulated for a pre-acquisition (derived with the same neighbours)
+            plan = _res.plans.get(skill) if after is None else None
+            if plan is None:
+                plan = skill_plan(skill, food, plate, neighbours_of(items, _i))
             rep = robots.validate(robot, plan, plate=placed)
             timer.add("validate", time.perf_counter() - t0)
             _res.plans[plan_key(skill, after)] = plan
@@ -273,8 +290,10 @@ def reobserve(observation, food_class: str, near_xy: np.ndarray, plate: Plate, p
         observation: the new perception.Observation.
         food_class: the item's food; only instances of it count (a neighbour torn by the same
             stroke is not the item, however acquirable it looks).
-        near_xy: (2,) where the item should be (e.g. its simulated particles' centroid), plate
-            frame, m; instances within :data:`MATCH_RADIUS_M` count (a cut makes two pieces).
+        near_xy: (2,) where the item should be, plate frame, m: instances within
+            :data:`MATCH_RADIUS_M` count (a cut makes two pieces); or (M, 2 or 3) the item's
+            simulated particles: instances within MATCH_RADIUS_M of their centroid, or within
+            :data:`ON_ITEM_RADIUS_M` of any of them, count.
         plate: the plate; predictor: as for :func:`run_plate`.
     Returns:
         :class:`Reobservation`: the best-predicted matching FoodItem and its (3,) success, or
@@ -288,8 +307,17 @@ def reobserve(observation, food_class: str, near_xy: np.ndarray, plate: Plate, p
     if not inst:
         return Reobservation.lost(ReobserveFailure.NO_FOOD, "no food found in the outcome")
     content = real2sim(observation, inst, plate=plate, make_particles=False)
-    near = [k for k, it in enumerate(content.food_items)
-            if it.food_class == food_class and np.linalg.norm(it.xy - np.asarray(near_xy)) < MATCH_RADIUS_M]
+    pts = np.atleast_2d(np.asarray(near_xy, dtype=float))[:, :2]
+    centre = pts.mean(axis=0)
+
+    def matches(it: FoodItem) -> bool:
+        if it.food_class != food_class:
+            return False
+        if np.linalg.norm(it.xy - centre) < MATCH_RADIUS_M:
+            return True
+        return len(pts) > 1 and float(np.min(np.linalg.norm(pts - it.xy, axis=1))) < ON_ITEM_RADIUS_M
+
+    near = [k for k, it in enumerate(content.food_items) if matches(it)]
     if not near:
         return Reobservation.lost(ReobserveFailure.ITEM_NOT_FOUND, "the item was not found again in the outcome")
     its = [content.food_items[k] for k in near]
@@ -306,7 +334,9 @@ def _simulate_item(observation, content, index: int, actions, plate: Plate, conf
 
     item = content.items[index].item
     sim_items = [SimItem.from_content(c) for c in content.items]
-    plans = {a: skills.get(a).for_food(item, plate).plan(item, plate) for a in actions}
+    neighbours = neighbours_of(list(content.food_items), index)
+    plans = {a: skill_plan(a, item, plate, neighbours) for a in actions}
+    res.plans.update(plans)
     camera = sim2real_camera(observation)
     say(f"item {index} ({item.food_class}): simulating {len(plans)} candidates")
     t0 = time.perf_counter()
@@ -319,7 +349,7 @@ def _simulate_item(observation, content, index: int, actions, plate: Plate, conf
             return Reobservation.lost(ReobserveFailure.NOT_SIMULATED, o.error)
         if o.positions_m is None or o.rgb is None or o.depth is None:
             return Reobservation.lost(ReobserveFailure.NOT_SIMULATED, "the simulation returned no particles or render")
-        target = o.positions_m[o.item_slices[index]].mean(axis=0)[:2]
+        target = o.positions_m[o.item_slices[index]][:, :2]
         return reobserve(perception.Observation(o.rgb, o.depth, observation.K, observation.camera_pose,
                                                 o.particle_spacing_m),
                          item.food_class, target, plate, predictor)

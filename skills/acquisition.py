@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -87,7 +88,7 @@ class Skewer(Skill):
     speed_m_s: float = 0.08
 
     @classmethod
-    def for_food(cls, food: FoodItem, plate: Plate) -> Skewer:
+    def for_food(cls, food: FoodItem, plate: Plate, *, neighbours: Sequence[FoodItem] = ()) -> Skewer:
         # Thin items: never ask for more depth than the item has above the clearance.
         depth = min(max(0.01, food.height_m - PLATE_CLEARANCE_M), 0.015 if food.height_m > 0.012 else 0.01)
         return cls(point_xy=tuple(food.xy), major_axis_rad=food.major_axis_rad, depth_m=max(0.01, depth))
@@ -145,7 +146,7 @@ class Scoop(Skill):
     speed_m_s: float = 0.08
 
     @classmethod
-    def for_food(cls, food: FoodItem, plate: Plate) -> Scoop:
+    def for_food(cls, food: FoodItem, plate: Plate, *, neighbours: Sequence[FoodItem] = ()) -> Scoop:
         c = food.xy
         r = float(np.linalg.norm(c))
         # The nearest wall support is the rim point on the ray from the centre through the item;
@@ -212,7 +213,7 @@ class Twirl(Skill):
     speed_m_s: float = 0.08
 
     @classmethod
-    def for_food(cls, food: FoodItem, plate: Plate) -> Twirl:
+    def for_food(cls, food: FoodItem, plate: Plate, *, neighbours: Sequence[FoodItem] = ()) -> Twirl:
         # The twirl itself does not care about yaw; the pickup does: tilt away from the robot
         # (the arm then pulls the flange back toward itself, the easy direction).
         away = -toward_robot(plate)

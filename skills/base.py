@@ -5,6 +5,7 @@ import dataclasses
 import enum
 import math
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -81,8 +82,12 @@ class Skill(ABC):
 
     @classmethod
     @abstractmethod
-    def for_food(cls, food: FoodItem, plate: Plate) -> Skill:
-        """Parameters derived from the food item, so that no hand-tuning is needed."""
+    def for_food(cls, food: FoodItem, plate: Plate, *, neighbours: Sequence[FoodItem] = ()) -> Skill:
+        """Parameters derived from the food item, so that no hand-tuning is needed.
+
+        ``neighbours`` are the plate's other items, for skills that must leave room around the
+        item (the cut's piece needs somewhere to go); skills that do not look at them ignore them.
+        """
 
     def params(self) -> dict:
         """Parameters as plain JSON values."""
@@ -136,6 +141,30 @@ def rim_distance(xy, d, plate: Plate) -> float:
     b = float(c @ d)
     disc = b * b - float(c @ c) + plate.radius_m**2
     return -b + math.sqrt(max(disc, 0.0))
+
+
+def free_run(xy, d, plate: Plate, neighbours: Sequence[FoodItem] = ()) -> float:
+    """How far a point can move from plate-frame xy along horizontal direction d before it meets
+    the rim or the footprint rectangle of one of ``neighbours``, m (0 if it starts inside one)."""
+    c = np.asarray(xy, dtype=float)[:2]
+    d = unit(np.asarray(d, dtype=float)[:2])
+    run = rim_distance(c, d, plate)
+    for nb in neighbours:
+        m = nb.major_axis
+        R = np.array([m, [-m[1], m[0]]])  # rows: the neighbour's axes
+        o, v = R @ (c - nb.xy), R @ d
+        half = np.asarray(nb.extent_m) / 2
+        t_in, t_out = -math.inf, math.inf
+        for k in range(2):  # slab test of the ray against the rectangle
+            if abs(v[k]) < 1e-12:
+                if abs(o[k]) > half[k]:
+                    t_in, t_out = math.inf, -math.inf
+                continue
+            a, b = sorted(((-half[k] - o[k]) / v[k], (half[k] - o[k]) / v[k]))
+            t_in, t_out = max(t_in, a), min(t_out, b)
+        if t_in <= t_out and t_out >= 0:
+            run = min(run, max(0.0, t_in))
+    return run
 
 
 def toward_robot(plate: Plate) -> np.ndarray:

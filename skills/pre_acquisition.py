@@ -7,16 +7,18 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
 
 from .acquisition import APPROACH_LIMIT_N, CONTACT_LIMIT_N, DIP_PITCH_RAD, EXTRACT_LIMIT_N, PLATE_CLEARANCE_M
-from .base import Range, Skill, SkillKind, dir2, frame_down, half_extent_along, rim_distance, toward_robot, xy3
+from .base import Range, Skill, SkillKind, dir2, frame_down, free_run, half_extent_along, rim_distance, toward_robot, xy3
 from .build import Key, PhaseBuilder
 from .errors import ParameterError
 from .food import FoodItem, Plate
+from .geometry import TINE_LENGTH_M
 from .plan import SkillPlan
 
 #: Push stop: the phase ends when the F/T force magnitude crosses this (the food meets the wall
@@ -29,6 +31,20 @@ PUSH_LIMIT_N = 15.0
 GAP_M = 0.012
 #: Closest the tip may come to the rim's inner face, m.
 RIM_MARGIN_M = 0.015
+#: Horizontal reach of the tines at the cut's pitch (the row slopes 18 deg from the tip), m.
+CUT_BLADE_REACH_M = TINE_LENGTH_M * math.sin(DIP_PITCH_RAD)
+#: How far the tip goes past the far side of the item, m (FLAIR's 5 mm; the simulation needs
+#: about a grid cell of blade beyond the food, or the far edge welds back around the tip).
+CUT_TIP_OVERHANG_M = 0.005
+#: Widest item cut straight across, m: the tines' reach less 2 mm. A wider item has a corner cut
+#: off instead, along a chord of :data:`CUT_CORNER_CHORD_M` (a perceived footprint's rectangle
+#: stands a few mm proud of the real, rounded corner, so the piece comes out smaller than the
+#: chord's triangle; a shorter chord leaves a crumb). With the tip 5 mm past the far side, the
+#: utensil's 33.8 mm tines end up to 3 mm short of the near side of the widest section (the
+#: simulated blade is longer and spans it); on the robot the head bar behind the tines and the
+#: compliant plate take that strip (not verified on hardware).
+CUT_CHORD_MAX_M = CUT_BLADE_REACH_M - 0.002
+CUT_CORNER_CHORD_M = CUT_CHORD_MAX_M
 
 
 @dataclass(frozen=True)
@@ -73,7 +89,7 @@ class Push(Skill):
                                  f"limit_force_n = {self.limit_force_n} N")
 
     @classmethod
-    def for_food(cls, food: FoodItem, plate: Plate) -> Push:
+    def for_food(cls, food: FoodItem, plate: Plate, *, neighbours: Sequence[FoodItem] = ()) -> Push:
         d = np.array(cls.direction)
         h = half_extent_along(food, d)
         start = food.xy - d * (h + GAP_M)
@@ -153,10 +169,13 @@ class Cut(Skill):
             with more room to the rim, so that the flick has somewhere to put the piece; when
             both ends have about as much room (within 5 mm), the end nearest the robot, FLAIR's
             "85 px from the end nearest the robot"; the middle of
-            an item shorter than two pieces).
-        line_angle_rad: direction of the cut line (default: perpendicular to the major axis).
+            an item shorter than two pieces). An item wider than the blade reaches
+            (:data:`CUT_CHORD_MAX_M`) has a corner cut off instead: the point is the middle of a
+            :data:`CUT_CORNER_CHORD_M` chord at 45 deg across the corner with the most room.
+        line_angle_rad: direction of the cut line (default: perpendicular to the major axis,
+            or along the corner's chord).
         blade_reach_m: how far along the line the tip goes past the point (default: the item's
-            half width + 5 mm, so the tines span the item).
+            half width, or the corner chord's half, + 5 mm, so the tines span the item).
         depth_below_plate_m: how far the tip presses below the plate surface (FLAIR: 0.009 m on
             its compliant silicone plate; 0 by default for a rigid validation).
         piece_length_m: target piece length along the major axis, m.
@@ -187,13 +206,17 @@ class Cut(Skill):
     flick_m: float = 0.02
 
     @classmethod
-    def for_food(cls, food: FoodItem, plate: Plate, piece_length_m: float = 0.025) -> Cut:
-        m = food.major_axis[:2]
+    def for_food(cls, food: FoodItem, plate: Plate, piece_length_m: float = 0.025, *,
+                 neighbours: Sequence[FoodItem] = ()) -> Cut:
         L, W = food.extent_m
+        if W > CUT_CHORD_MAX_M:
+            return cls._corner_cut(food, plate, piece_length_m, neighbours)
+        m = food.major_axis[:2]
         near = m if float(m @ toward_robot(plate)) > 0 else -m
-        # An end against the rim leaves the flick nowhere to go (in simulation the piece went
-        # over the rim): prefer the end with clearly more room.
-        room = [plate.radius_m - float(np.linalg.norm(food.xy + e * L / 2)) for e in (near, -near)]
+        # An end against the rim or a neighbour leaves the flick nowhere to go (in simulation
+        # the piece went over the rim, or stayed pressed against the neighbour): prefer the end
+        # with clearly more room.
+        room = [free_run(food.xy + e * L / 2, e, plate, neighbours) for e in (near, -near)]
         if room[1] > room[0] + 0.005:
             near = -near
         if L < 2 * piece_length_m:
@@ -201,7 +224,35 @@ class Cut(Skill):
         else:
             p = food.xy + near * (L / 2 - piece_length_m)
         return cls(point_xy=tuple(p), line_angle_rad=food.major_axis_rad + math.pi / 2,
-                   blade_reach_m=float(np.clip(W / 2 + 0.005, 0.005, 0.04)), piece_length_m=piece_length_m)
+                   blade_reach_m=float(np.clip(W / 2 + CUT_TIP_OVERHANG_M, 0.005, 0.04)), piece_length_m=piece_length_m)
+
+    @classmethod
+    def _corner_cut(cls, food: FoodItem, plate: Plate, piece_length_m: float, neighbours: Sequence[FoodItem]) -> Cut:
+        """An item wider than the blade: no stroke across it parts anything, so cut a corner of
+        its footprint rectangle off, along a chord the blade spans (:data:`CUT_CORNER_CHORD_M`), at
+        45 deg to both sides. The corner is the one whose piece the flick can carry furthest
+        before the rim or a neighbour; within 5 mm, the one nearest the robot."""
+        L, W = food.extent_m
+        m = food.major_axis[:2]
+        w = np.array([-m[1], m[0]])
+        leg = CUT_CORNER_CHORD_M / math.sqrt(2.0)
+        best = None
+        for s1 in (1.0, -1.0):
+            for s2 in (1.0, -1.0):
+                corner = food.xy + s1 * m * L / 2 + s2 * w * W / 2
+                out = (s1 * m + s2 * w) / math.sqrt(2.0)
+                piece = corner - out * leg * math.sqrt(2.0) / 3  # the triangle's centroid
+                room = free_run(corner, out, plate, neighbours)
+                near = float(piece @ toward_robot(plate))
+                key = (round(room / 0.005), near)
+                if best is None or key > best[0]:
+                    best = (key, corner, out, s1, s2)
+        assert best is not None
+        _, corner, out, s1, s2 = best
+        mid = corner - out * leg / math.sqrt(2.0)  # the chord's midpoint
+        d = s1 * m - s2 * w  # along the chord
+        return cls(point_xy=tuple(mid), line_angle_rad=math.atan2(d[1], d[0]),
+                   blade_reach_m=CUT_CORNER_CHORD_M / 2 + CUT_TIP_OVERHANG_M, piece_length_m=piece_length_m)
 
     def plan(self, food: FoodItem, plate: Plate) -> SkillPlan:
         if self.point_xy is None or self.line_angle_rad is None or self.blade_reach_m is None:
@@ -276,7 +327,7 @@ class Flip(Skill):
     pitch_rad: float = DIP_PITCH_RAD
 
     @classmethod
-    def for_food(cls, food: FoodItem, plate: Plate) -> Flip:
+    def for_food(cls, food: FoodItem, plate: Plate, *, neighbours: Sequence[FoodItem] = ()) -> Flip:
         m = food.major_axis[:2]
         out = food.xy if np.linalg.norm(food.xy) > 0.01 else -toward_robot(plate)
         m = m if float(m @ out) >= 0 else -m

@@ -28,8 +28,8 @@ PLATE = skills.Plate()
 BLOCK = (0.06, 0.03, 0.02)  # x (major axis), y, z, m
 
 
-def _block(food: str) -> skills.FoodItem:
-    L, W, H = BLOCK
+def _block(food: str, block=BLOCK) -> skills.FoodItem:
+    L, W, H = block
     return skills.FoodItem(food, (0.0, 0.0, 0.0), extent_m=(L, W), height_m=H, volume_m3=L * W * H, bite_sized=False)
 
 
@@ -58,7 +58,7 @@ def test_the_simulated_stroke_sweeps_the_whole_section():
 
 
 def _simulate(food: str, plan: skills.SkillPlan, seed: int = 0, quality: Quality = Quality.FAST,
-              side_aware: bool = True):
+              side_aware: bool = True, block=BLOCK):
     """Run the plan's contact window on the block at a quality of the loop (grid, particles per
     cell, speed-up, settle); returns the scene, the body, initial positions, positions right
     after the stroke (or None) and final positions."""
@@ -70,7 +70,7 @@ def _simulate(food: str, plan: skills.SkillPlan, seed: int = 0, quality: Quality
     s = mpm.Scene(lower=(-0.06 - pad, -0.06 - pad, -0.006 - pad), upper=(0.06 + pad, 0.06 + pad, 0.08 + pad),
                   dx=dx, arch="cpu", seed=seed, cfl=q.cfl, side_aware_fork=side_aware)
     s.add_plate(PLATE, rim_width_m=max(0.008, 2 * dx), thickness_m=max(0.004, 2 * dx))
-    L, W, H = BLOCK
+    L, W, H = block
     body = s.add_food(mpm.foods.get(food), (-L / 2, -W / 2, 0.0), (L / 2, W / 2, H), particles_per_cell=ppc)
     s.add_fork(windowed)
     x0 = s.positions(body).copy()
@@ -206,3 +206,26 @@ def test_the_split_on_the_full_quality_grid_matches_the_fast_one():
     for k in range(2):
         gap = np.linalg.norm(centroids[Quality.FAST][k][:2] - centroids[Quality.FULL][k][:2])
         assert gap < 1.5 * Quality.FAST.settings.dx_m, (k, gap)  # within a cell and a half of the fast grid
+
+
+WIDE = (0.075, 0.05, 0.018)  # wider than the tines reach: no stroke across it parts anything
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("food", ["jello", "tofu"])
+def test_a_block_wider_than_the_blade_has_a_bite_sized_corner_cut_off(food):
+    from perception import classifiers
+
+    item = _block(food, WIDE)
+    cut = skills.get("cut").for_food(item, PLATE)
+    assert item.extent_m[1] > skills.pre_acquisition.CUT_CHORD_MAX_M
+    s, body, x0, after, x1 = _simulate(food, cut.plan(item, PLATE), block=WIDE)
+    ok, info = _separated(s, cut, x0, x1)
+    assert ok, info
+    blob = _blobs(x1, s.lower, s.dx)
+    vol = float(np.sum(blob == info["piece_blob"])) / len(x1) * float(np.prod(WIDE))
+    leg = skills.pre_acquisition.CUT_CORNER_CHORD_M / math.sqrt(2)
+    planned = leg * leg / 2 * WIDE[2]  # the corner's right isosceles triangle
+    assert 0.6 * planned < vol < 1.5 * planned, (vol, planned)
+    assert classifiers.bite_sized(vol, leg * math.sqrt(2)), vol
+    assert len(x1) == len(x0) and np.all(np.isfinite(x1)) and x1[:, 2].min() > -1e-3

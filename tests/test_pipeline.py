@@ -122,3 +122,29 @@ def test_a_neighbour_moved_onto_the_target_is_not_taken_for_it(monkeypatch):
         (c,) = r.decision.candidates
         assert c.success is None and "not found again" in c.error
         assert [s.purpose for s in r.decision.steps] == ["acquisition"]
+
+
+def test_a_piece_is_matched_on_the_particles_it_came_from():
+    """A corner cut off a large item lies further from the item's centroid than MATCH_RADIUS_M
+    but on the item's own particles: given the particles, reobserve finds it; given only their
+    centroid, it does not."""
+    from perception.spanet_soft import make_predictor
+    from skills import Plate
+
+    obs, truth = perception.synthetic.load_plate("plate_02")
+    piece = truth.items[0]
+    away = np.array([pipeline.MATCH_RADIUS_M + 0.03, 0.0])
+    # The "item": a bulk of particles whose centroid is far from the piece, and one particle
+    # lying on the piece (within ON_ITEM_RADIUS_M of its perceived centroid).
+    bulk = np.tile(piece.xy + away, (50, 1))
+    on_piece = piece.xy + np.array([0.002, 0.0])
+    particles = np.vstack([bulk, on_piece[None]])
+    predictor = make_predictor(None)
+    by_centroid = pipeline.reobserve(obs, piece.food_class, particles.mean(axis=0), Plate(), predictor)
+    assert not by_centroid.found
+    by_particles = pipeline.reobserve(obs, piece.food_class, particles, Plate(), predictor)
+    assert by_particles.found
+    assert np.linalg.norm(by_particles.item.xy - piece.xy) < 0.005
+    # Another food's instance on those particles is never the item.
+    other = next(f for f in ("jello", "tofu", "rice") if f != piece.food_class)
+    assert not pipeline.reobserve(obs, other, particles, Plate(), predictor).found

@@ -119,6 +119,87 @@ def test_cut_takes_the_end_with_room_and_flicks_the_piece_away_from_the_rest():
     assert f2.tip_pos_m[-1, 0] - f2.tip_pos_m[0, 0] < -0.015
 
 
+def _blade_span_along_line(plan: skills.SkillPlan, line: np.ndarray) -> tuple[float, float]:
+    """Where along the horizontal unit ``line`` the tine row reaches at the end of the stroke:
+    (back end, tip), m, measured from the plate origin."""
+    cut = plan.phases[1]
+    R = skills.geometry.matrix_from_quat(cut.tip_quat[-1])
+    tip = cut.tip_pos_m[-1, :2]
+    back = tip - R[:2, 2] * skills.geometry.TINE_LENGTH_M  # tip frame +z runs out of the tips
+    a, b = float(back @ line), float(tip @ line)
+    return min(a, b), max(a, b)
+
+
+def _spans(lo: float, hi: float, p: float, half: float) -> bool:
+    """The blade [lo, hi] reaches 5 mm past one end of the section [p - half, p + half] (the
+    tip's end) and ends at most 3 mm short of the other."""
+    return (hi >= p + half + 0.0049 and lo <= p - half + 0.0031) or (lo <= p - half - 0.0049 and hi >= p + half - 0.0031)
+
+
+def test_a_block_the_tines_span_is_cut_straight_across_with_the_tip_past_its_far_side():
+    food = skills.FoodItem("tofu", (0.0, 0.0, 0.0), 0.0, (0.06, 0.03), 0.02, 3.6e-5, bite_sized=False)
+    c = skills.Cut.for_food(food, PLATE)
+    line = np.array([math.cos(c.line_angle_rad), math.sin(c.line_angle_rad)])
+    assert abs(line @ food.major_axis) < 1e-9  # straight across
+    assert c.blade_reach_m == pytest.approx(0.015 + skills.pre_acquisition.CUT_TIP_OVERHANG_M)
+    lo, hi = _blade_span_along_line(c.plan(food, PLATE), line)
+    p = float(np.asarray(c.point_xy) @ line)
+    assert hi - lo == pytest.approx(skills.pre_acquisition.CUT_BLADE_REACH_M, rel=1e-6)
+    assert _spans(lo, hi, p, 0.015)
+
+
+def test_an_item_wider_than_the_blade_has_a_bite_sized_corner_cut_off():
+    from perception.classifiers import BITE_MIN_M3
+
+    food = skills.FoodItem("jello", (0.0, 0.0, 0.0), 0.3, (0.09, 0.07), 0.02, 1.3e-4, bite_sized=False)
+    c = skills.Cut.for_food(food, PLATE)
+    m = food.major_axis
+    line = np.array([math.cos(c.line_angle_rad), math.sin(c.line_angle_rad)])
+    assert abs(abs(line @ m) - math.sqrt(0.5)) < 1e-9  # 45 deg to both sides of the rectangle
+    chord = skills.pre_acquisition.CUT_CORNER_CHORD_M
+    assert chord <= skills.pre_acquisition.CUT_BLADE_REACH_M
+    lo, hi = _blade_span_along_line(c.plan(food, PLATE), line)
+    p = float(np.asarray(c.point_xy) @ line)
+    assert _spans(lo, hi, p, chord / 2)
+    # The chord's ends lie on two sides of the rectangle: the corner it cuts off is a right
+    # isosceles triangle of legs chord / sqrt 2, a bite by volume.
+    w = np.array([-m[1], m[0]])
+    ends = [np.asarray(c.point_xy) + s * line * chord / 2 for s in (-1, 1)]
+    local = [np.array([e @ m, e @ w]) for e in ends]
+    half = np.array(food.extent_m) / 2
+    on_side = [np.isclose(np.abs(q), half, atol=1e-9) for q in local]
+    assert on_side[0].any() and on_side[1].any() and not (on_side[0] == on_side[1]).all()
+    assert (chord / math.sqrt(2)) ** 2 / 2 * food.height_m >= BITE_MIN_M3
+    # The flick carries the piece away from the rest: outward, toward the corner.
+    flick = c.plan(food, PLATE).phases[2]
+    move = flick.tip_pos_m[-1, :2] - flick.tip_pos_m[0, :2]
+    assert move @ (np.asarray(c.point_xy) - food.xy) > 0.015 * np.linalg.norm(np.asarray(c.point_xy) - food.xy)
+
+
+def test_the_cut_leaves_the_piece_room_away_from_neighbours():
+    food = skills.FoodItem("jello", (0.0, 0.0, 0.0), 0.0, (0.08, 0.06), 0.02, 9.6e-5, bite_sized=False)
+    free = skills.Cut.for_food(food, PLATE)
+    corner = np.sign(np.asarray(free.point_xy))
+    # A neighbour 3 mm beyond the chosen corner: the cut goes to another corner.
+    nb_xy = corner * (np.array([0.04, 0.03]) + 0.003 + 0.015)
+    nb = skills.FoodItem("tofu", (*nb_xy, 0.0), 0.0, (0.03, 0.03), 0.02, 1.8e-5)
+    moved = skills.Cut.for_food(food, PLATE, neighbours=[nb])
+    assert (np.sign(np.asarray(moved.point_xy)) != corner).any()
+    # A neighbour beyond the opposite corner leaves the choice as it was.
+    far = skills.FoodItem("tofu", (*(-nb_xy), 0.0), 0.0, (0.03, 0.03), 0.02, 1.8e-5)
+    assert skills.Cut.for_food(food, PLATE, neighbours=[far]).point_xy == free.point_xy
+
+
+def test_free_run_stops_at_the_rim_or_the_first_neighbour():
+    nb = skills.FoodItem("tofu", (0.05, 0.0, 0.0), 0.0, (0.02, 0.02), 0.02, 8e-6)
+    assert skills.base.free_run((0.0, 0.0), (1.0, 0.0), PLATE) == pytest.approx(PLATE.radius_m)
+    assert skills.base.free_run((0.0, 0.0), (1.0, 0.0), PLATE, [nb]) == pytest.approx(0.04)
+    assert skills.base.free_run((0.0, 0.0), (-1.0, 0.0), PLATE, [nb]) == pytest.approx(PLATE.radius_m)
+    assert skills.base.free_run((0.0, 0.01), (1.0, 0.0), PLATE, [nb]) == pytest.approx(0.04)  # grazes its side
+    assert skills.base.free_run((0.0, 0.011), (1.0, 0.0), PLATE, [nb]) > 0.1  # passes it
+    assert skills.base.free_run((0.05, 0.0), (1.0, 0.0), PLATE, [nb]) == 0.0  # starts inside it
+
+
 def test_flip_tines_parallel_to_major_axis_and_sweep_perpendicular_and_up():
     food = skills.FoodItem("banana", (0.02, 0.0, 0.0), 0.5, (0.03, 0.012), 0.03, 1e-5, resting="on_side")
     plan = skills.Flip.for_food(food, PLATE).plan(food, PLATE)
