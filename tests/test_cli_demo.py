@@ -32,6 +32,20 @@ def test_demo_execute_writes_what_ran(tmp_path, capsys):
     assert "executed item 0" in capsys.readouterr().out
 
 
+@pytest.mark.slow
+def test_demo_execute_carries_out_a_cut(tmp_path, capsys):
+    """plate_10's jello serving (108 x 102 mm, at the rim) gains from a corner cut in simulation;
+    --execute cuts it in the simulated plate, re-observes a bite-sized piece and acquires it."""
+    out = tmp_path / "o"
+    assert main(["demo", "--plate", "plate_10", "--candidates", "cut", "--out", str(out), "--quiet", "--arch", "cpu",
+                 "--execute"]) == 0
+    runs = json.loads((out / "execution.json").read_text())["items"]
+    jello = next(it for it in runs if it["food_class"] == "jello")
+    assert jello["executed"][0] == "cut" and jello["acquisition"] in ("skewer", "scoop")
+    assert jello["reobserved"] and jello["reobserved"][0] >= 0.7 > jello["success_before"]
+    assert jello["validation"]["feasible"] is True
+
+
 def test_demo_unknown_plate_exit_2(tmp_path, capsys):
     assert main(["demo", "--plate", "plate_99", "--out", str(tmp_path)]) == 2
     assert "plate_01" in capsys.readouterr().err
