@@ -17,6 +17,7 @@ import numpy as np
 from .base import Range, Skill, SkillKind, dir2, frame_down, half_extent_along, rim_distance, toward_robot, unit, xy3
 from .build import Key, PhaseBuilder
 from .food import FoodItem, Plate
+from .geometry import TINE_RADIUS_M, TINE_ROW_HALF_SPAN_M
 from .plan import SkillPlan
 
 #: FLAIR's "dip" wrist preset: pitch 0.4 pi (used by the scooping pickup of skewer and twirl).
@@ -30,6 +31,18 @@ PLATE_CLEARANCE_M = 0.002
 PICKUP_PIVOT_M = 0.05
 #: Force limits (safety faults), N: ADA's acquisition thresholds (approach 15-20 N, extraction
 #: 50 N; reference/safety.md) -- below FLAIR's 30 N that was never enforced.
+#: Margin between the twirl's pickup arc (its tip) and the rim's inner face, m: the row of
+#: tines' half span (the outer tines sweep beside the tip) plus 5 mm.
+TWIRL_RIM_MARGIN_M = TINE_ROW_HALF_SPAN_M + TINE_RADIUS_M + 0.005
+
+
+def twirl_pickup_room(plate: Plate) -> float:
+    """Room to the rim the twirl's pickup direction needs from the twirl point, m: how far the
+    pickup arc carries the tip sideways before it has risen above the rim, plus
+    :data:`TWIRL_RIM_MARGIN_M` (52 mm for a 2 cm rim)."""
+    rise = max(0.0, plate.rim_height_m - PLATE_CLEARANCE_M)
+    th = math.acos(max(-1.0, 1.0 - rise / PICKUP_PIVOT_M)) if rise < 2 * PICKUP_PIVOT_M else math.pi
+    return PICKUP_PIVOT_M * math.sin(min(th, DIP_PITCH_RAD)) + TWIRL_RIM_MARGIN_M
 APPROACH_LIMIT_N = 20.0
 CONTACT_LIMIT_N = 25.0
 EXTRACT_LIMIT_N = 50.0
@@ -189,7 +202,8 @@ class Twirl(Skill):
     Parameters:
         point_xy: twirl point, m (default: the item's centroid as the densest-pile estimate).
         angle_rad: direction the tines tilt in the pickup, rad (FLAIR sets the yaw from the
-            pile's angle; the twirl is yaw-free, so the default tilts away from the robot).
+            pile's angle; the twirl is yaw-free, so the default tilts away from the robot, or
+            aside, up to 85 deg, where the rim is closer than :func:`twirl_pickup_room`).
         turns: full roll turns (> 0, at most 4; FLAIR's roll range is +-8 turns).
         approach_height_m: hover height (FLAIR: 5 cm).
         roll_speed_rad_s: roll rate during the twirl.
@@ -215,9 +229,21 @@ class Twirl(Skill):
     @classmethod
     def for_food(cls, food: FoodItem, plate: Plate, *, neighbours: Sequence[FoodItem] = ()) -> Twirl:
         # The twirl itself does not care about yaw; the pickup does: tilt away from the robot
-        # (the arm then pulls the flange back toward itself, the easy direction).
+        # (the arm then pulls the flange back toward itself, the easy direction). The pickup's
+        # arc carries the tip ~5 cm along that direction close to the plate: a pile by the rim
+        # tilts, still away from the robot, as little aside as gives it that room.
         away = -toward_robot(plate)
-        return cls(point_xy=tuple(food.xy), angle_rad=math.atan2(away[1], away[0]))
+        base = math.atan2(away[1], away[0])
+        need = twirl_pickup_room(plate)
+        best = (-1.0, base)
+        for k in range(0, 18):
+            for sign in ((1.0,) if k == 0 else (1.0, -1.0)):
+                a = base + sign * math.radians(5.0 * k)  # up to 85 deg aside: never toward the robot
+                room = rim_distance(food.xy, dir2(a)[:2], plate)
+                if room >= need:
+                    return cls(point_xy=tuple(food.xy), angle_rad=a)
+                best = max(best, (room, a))
+        return cls(point_xy=tuple(food.xy), angle_rad=best[1])
 
     def plan(self, food: FoodItem, plate: Plate) -> SkillPlan:
         xy = np.asarray(self.point_xy if self.point_xy is not None else food.xy)

@@ -216,3 +216,26 @@ def test_twirl_rolls_the_requested_turns():
     plan = skills.Twirl(turns=2).plan(food, PLATE)
     tw = plan.phases[[p.name for p in plan.phases].index("twirl")]
     assert tw.roll_rad[-1] == pytest.approx(-4 * math.pi)
+
+
+def test_twirl_pickup_tilts_aside_of_a_near_rim_but_never_toward_the_robot():
+    away = -skills.base.toward_robot(PLATE)
+    need = skills.acquisition.twirl_pickup_room(PLATE)
+    # In the open: straight away from the robot (FLAIR's easy direction).
+    open_ = skills.Twirl.for_food(skills.FoodItem("spaghetti", (0.0, 0.0, 0.0)), PLATE)
+    assert np.allclose(skills.base.dir2(open_.angle_rad)[:2], away)
+    # Near the far rim, off to one side: the pickup tilts aside, enough to clear the rim, and
+    # still not toward the robot.
+    xy = (0.06, -0.075)
+    assert skills.base.rim_distance(xy, away, PLATE) < need
+    t = skills.Twirl.for_food(skills.FoodItem("spaghetti", (*xy, 0.0)), PLATE)
+    d = skills.base.dir2(t.angle_rad)[:2]
+    assert d @ away > 0.05
+    assert skills.base.rim_distance(xy, d, PLATE) >= need
+    # The plan's pickup goes that way.
+    plan = t.plan(skills.FoodItem("spaghetti", (*xy, 0.0)), PLATE)
+    pick = plan.phases[[p.name for p in plan.phases].index("pickup")]
+    move = pick.tip_pos_m[-1, :2] - pick.tip_pos_m[0, :2]
+    assert move @ d > 0.9 * np.linalg.norm(move)
+    # A 2 cm rim: the arc has risen above it ~38 mm out, plus the outer tines' offset and 5 mm.
+    assert need == pytest.approx(0.05 * math.sin(math.acos(1 - 0.018 / 0.05)) + 0.0075 + 0.0012 + 0.005, abs=1e-9)
