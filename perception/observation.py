@@ -219,16 +219,43 @@ def _cv2():
     return cv2
 
 
+#: The end-of-image markers a complete file has: JPEG's EOI and PNG's IEND chunk.
+_JPEG_SOI, _JPEG_EOI = b"\xff\xd8", b"\xff\xd9"
+_PNG_SIGNATURE, _PNG_IEND = b"\x89PNG\r\n\x1a\n", b"IEND\xaeB`\x82"
+
+
+def check_image_complete(path: str | Path) -> None:
+    """Refuse a truncated JPEG or PNG (a copy cut short, a partial download).
+
+    OpenCV decodes a truncated JPEG with only a libjpeg warning on stderr and grey or repeated
+    rows where data is missing; perception would then see a different plate. Files of other
+    formats are not checked.
+
+    Raises:
+        ObservationError: the file ends before its end-of-image marker.
+    """
+    p = Path(path)
+    data = p.read_bytes()
+    if data.startswith(_JPEG_SOI):
+        # an EOI in the last bytes (some writers pad after it)
+        if _JPEG_EOI not in data[-64:]:
+            raise ObservationError(f"{p}: truncated JPEG (no end-of-image marker): the file is incomplete or corrupt")
+    elif data.startswith(_PNG_SIGNATURE):
+        if _PNG_IEND not in data[-64:]:
+            raise ObservationError(f"{p}: truncated PNG (no IEND chunk): the file is incomplete or corrupt")
+
+
 def load_rgb(path: str | Path) -> np.ndarray:
     """A PNG/JPEG colour image -> (H, W, 3) uint8 RGB.
 
     Raises:
-        ObservationError: the file is missing, not an image, or not 8-bit colour.
+        ObservationError: the file is missing, truncated, not an image, or not 8-bit colour.
     """
     cv2 = _cv2()
     p = Path(path)
     if not p.is_file():
         raise ObservationError(f"{p}: no such colour image")
+    check_image_complete(p)
     img = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
     if img is None:
         raise ObservationError(f"{p}: not a readable PNG/JPEG image")
@@ -257,6 +284,7 @@ def load_depth(path: str | Path, depth_scale_m: float = 1e-3) -> np.ndarray:
     suffix = p.suffix.lower()
     if suffix == ".png":
         cv2 = _cv2()
+        check_image_complete(p)
         d = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
         if d is None:
             raise ObservationError(f"{p}: not a readable PNG")
@@ -264,8 +292,10 @@ def load_depth(path: str | Path, depth_scale_m: float = 1e-3) -> np.ndarray:
             raise ObservationError(f"{p}: depth PNG must have one channel, got shape {d.shape}")
         if d.dtype != np.uint16:
             raise ObservationError(f"{p}: depth PNG must be 16-bit (sensor units, e.g. mm), got {d.dtype}")
+        raw = d
         d = d.astype(np.float64) * depth_scale_m
         d[(d < D435_MIN_DEPTH_M) | (d > 10.0)] = 0.0
+        _check_depth_coverage(p, d, raw)
         return d.astype(np.float32)
     if suffix == ".npy":
         d = np.load(p, allow_pickle=False)
@@ -275,8 +305,28 @@ def load_depth(path: str | Path, depth_scale_m: float = 1e-3) -> np.ndarray:
             raise DepthUnitError(f"{p}: integer .npy depth ({d.dtype}) looks like millimetres; .npy depth must be float metres")
         d = np.where(np.isfinite(d), d, 0.0).astype(np.float32)
         check_depth_metres(d)
+        _check_depth_coverage(p, d)
         return d
     raise ObservationError(f"{p}: depth must be .png (16-bit mm) or .npy (float m), got {suffix!r}")
+
+
+#: Least fraction of pixels with a valid depth a depth file may have. A wrist RealSense over a
+#: plate leaves holes on specular and dark food and at the edges (the nine real development
+#: frames: 26-29 % missing); an image with under 10 % valid is not a view of a plate but a unit or
+#: format mistake.
+MIN_VALID_DEPTH_FRACTION = 0.1
+
+
+def _check_depth_coverage(p: Path, d: np.ndarray, raw: np.ndarray | None = None) -> None:
+    valid = float(np.mean(d > 0)) if d.size else 0.0
+    if valid >= MIN_VALID_DEPTH_FRACTION:
+        return
+    hint = ""
+    if raw is not None and raw.size and int(raw.max()) <= 10:
+        hint = (f" (its largest value is {int(raw.max())}: metres written as a 16-bit PNG? "
+                "A depth PNG holds sensor units, millimetres for a RealSense)")
+    raise ObservationError(f"{p}: only {100 * valid:.1f} % of the pixels have a valid depth "
+                           f"(at least {100 * MIN_VALID_DEPTH_FRACTION:.0f} % expected){hint}")
 
 
 def save_depth_png(path: str | Path, depth_m: np.ndarray) -> None:

@@ -44,6 +44,12 @@ def test_validate_bad_inputs_exit_2(tmp_path, capsys):
     assert "available" in capsys.readouterr().err
     assert main(["validate", "--robot", "ur5", "--skill", "stab"]) == 2
     assert main(["validate", "--robot", "ur5", "--skill", "scoop", "--food", "1,2"]) == 2
+    # A food outside the plate is refused with the plate's radius (it used to validate, or list
+    # IK failures without saying why).
+    for outside in ("0.16,0,0", "0.5,0,0"):
+        capsys.readouterr()
+        assert main(["validate", "--robot", "kinova_gen3_7dof", "--skill", "scoop", "--food", outside]) == 2
+        assert "outside the plate (inner radius 110 mm" in capsys.readouterr().err
     assert main(["validate", "--robot", "ur5", "--trajectory", str(tmp_path / "missing.json")]) == 2
     bad = tmp_path / "bad.json"
     bad.write_text('{"type": "SkillPlan", "schema_version": 1, "skill": "x", "phases": [{"name": "a", "t_s": [0, 0],'

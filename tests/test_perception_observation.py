@@ -135,3 +135,43 @@ def test_import_perception_loads_neither_torch_nor_taichi():
     code = "import sys, perception; print('torch' in sys.modules, 'taichi' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
     assert out == ["False", "False"]
+
+
+def test_a_truncated_image_is_refused_not_read_as_another_plate(tmp_path):
+    rgb = np.random.default_rng(1).integers(0, 255, (H, W, 3), dtype=np.uint8)
+    for ext in ("jpg", "png"):
+        full = tmp_path / f"c.{ext}"
+        cv2.imwrite(str(full), rgb[..., ::-1])
+        cut = tmp_path / f"cut.{ext}"
+        data = full.read_bytes()
+        cut.write_bytes(data[: len(data) * 2 // 3])
+        perception.load_rgb(full)  # the whole file reads
+        with pytest.raises(ObservationError, match=f"truncated {'JPEG' if ext == 'jpg' else 'PNG'}"):
+            perception.load_rgb(cut)
+    d = tmp_path / "d.png"
+    perception.save_depth_png(d, np.full((H, W), 0.4, np.float32))
+    (tmp_path / "dcut.png").write_bytes(d.read_bytes()[:-20])
+    with pytest.raises(ObservationError, match="truncated PNG"):
+        perception.load_depth(tmp_path / "dcut.png")
+
+
+def test_a_depth_file_with_almost_no_valid_depth_is_an_input_error(tmp_path):
+    from perception.observation import MIN_VALID_DEPTH_FRACTION
+
+    # Metres written straight into a 16-bit PNG: 0.4 m rounds to 0 (and 1 m to 1 "mm").
+    metres = np.full((H, W), 0.4)
+    metres[:5] = 1.0
+    cv2.imwrite(str(tmp_path / "m.png"), metres.astype(np.uint16))
+    with pytest.raises(ObservationError, match=r"only 0.0 % of the pixels have a valid depth.*metres written as a 16-bit PNG"):
+        perception.load_depth(tmp_path / "m.png")
+    # A frame with the holes a real wrist camera leaves (30 % missing) still loads.
+    d = np.full((H, W), 0.4, np.float32)
+    d[: int(0.3 * H)] = 0.0
+    perception.save_depth_png(tmp_path / "holes.png", d)
+    assert np.mean(perception.load_depth(tmp_path / "holes.png") > 0) > MIN_VALID_DEPTH_FRACTION
+    # ... and a .npy with almost nothing in it does not.
+    e = np.zeros((H, W), np.float32)
+    e[0, :5] = 0.4
+    np.save(tmp_path / "e.npy", e)
+    with pytest.raises(ObservationError, match="valid depth"):
+        perception.load_depth(tmp_path / "e.npy")

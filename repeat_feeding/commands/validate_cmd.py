@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -100,6 +101,11 @@ def run(args: argparse.Namespace) -> int:
     elif args.skill:
         skills.get(args.skill)  # UnknownSkillError lists the names
         x, y, yaw = _parse_food(args.food)
+        off = math.hypot(x, y)
+        if off >= robot.plate.radius_m:
+            raise UsageError(f"--food {args.food!r}: the food's centre is {off * 1000:.0f} mm from the plate centre, "
+                             f"outside the plate (inner radius {robot.plate.radius_m * 1000:.0f} mm for {robot.name}); "
+                             "X,Y are in the plate frame, metres")
         food = food_at(args.skill, x, y, yaw)
         if args.food_class:
             import dataclasses
