@@ -29,8 +29,6 @@ PLATE_CLEARANCE_M = 0.002
 #: the tip rises and advances on an arc. Turning about the tip itself would swing the flange
 #: through ~17 cm (the pitch-axis-to-tip lever is 0.14 m); this pivot halves that.
 PICKUP_PIVOT_M = 0.05
-#: Force limits (safety faults), N: ADA's acquisition thresholds (approach 15-20 N, extraction
-#: 50 N; reference/safety.md) -- below FLAIR's 30 N that was never enforced.
 #: Margin between the twirl's pickup arc (its tip) and the rim's inner face, m: the row of
 #: tines' half span (the outer tines sweep beside the tip) plus 5 mm.
 TWIRL_RIM_MARGIN_M = TINE_ROW_HALF_SPAN_M + TINE_RADIUS_M + 0.005
@@ -43,6 +41,10 @@ def twirl_pickup_room(plate: Plate) -> float:
     rise = max(0.0, plate.rim_height_m - PLATE_CLEARANCE_M)
     th = math.acos(max(-1.0, 1.0 - rise / PICKUP_PIVOT_M)) if rise < 2 * PICKUP_PIVOT_M else math.pi
     return PICKUP_PIVOT_M * math.sin(min(th, DIP_PITCH_RAD)) + TWIRL_RIM_MARGIN_M
+
+
+#: Force limits (safety faults), N: ADA's acquisition thresholds (approach 15-20 N, extraction
+#: 50 N; reference/safety.md) -- below FLAIR's 30 N that was never enforced.
 APPROACH_LIMIT_N = 20.0
 CONTACT_LIMIT_N = 25.0
 EXTRACT_LIMIT_N = 50.0

@@ -41,8 +41,8 @@ CUT_TIP_OVERHANG_M = 0.005
 #: stands a few mm proud of the real, rounded corner, so the piece comes out smaller than the
 #: chord's triangle; a shorter chord leaves a crumb). With the tip 5 mm past the far side, the
 #: utensil's 33.8 mm tines end up to 3 mm short of the near side of the widest section (the
-#: simulated blade is longer and spans it); on the robot the head bar behind the tines and the
-#: compliant plate take that strip (not verified on hardware).
+#: simulated blade is longer and spans it); on the robot the head bar behind the tines (1.5 mm
+#: more) and the compliant plate may take part of that strip (not verified on hardware).
 CUT_CHORD_MAX_M = CUT_BLADE_REACH_M - 0.002
 CUT_CORNER_CHORD_M = CUT_CHORD_MAX_M
 
