@@ -153,10 +153,18 @@ class ValidationReport:
                  f"  IK residual max {1e3 * float(np.max(self.ik_pos_err_m, initial=0)):.3f} mm / "
                  f"{math.degrees(float(np.max(self.ik_rot_err_rad, initial=0))):.3f} deg",
                  f"  tip-path deviation in contact {1e3 * self.tip_deviation_m:.3f} mm",
-                 "  min clearance " + ", ".join(f"{k} {1e3 * v:.1f} mm" for k, v in self.min_clearance_m.items())
-                 + f" (margin {1e3 * self.clearance_margin_m:.1f} mm over the {1e3 * REQUIRED_CLEARANCE_M:.0f} mm required)"]
+                 "  min clearance " + ", ".join(f"{k} {clearance_text(v)}" for k, v in self.min_clearance_m.items())
+                 + f" (margin {clearance_text(self.clearance_margin_m + REQUIRED_CLEARANCE_M, REQUIRED_CLEARANCE_M)}"
+                 f" over the {1e3 * REQUIRED_CLEARANCE_M:.0f} mm required)"]
         lines += [f"  - {r}" for r in self.reasons]
         return "\n".join(lines)
+
+
+def clearance_text(clearance_m: float, minus_m: float = 0.0) -> str:
+    """A clearance (less ``minus_m``) in mm; one at the check's cap (CLEARANCE_MARGIN_M) is a
+    bound, not a measurement: ">= 20.0 mm"."""
+    mm = 1e3 * (clearance_m - minus_m)
+    return f">= {mm:.1f} mm" if clearance_m >= CLEARANCE_MARGIN_M - 1e-9 else f"{mm:.1f} mm"
 
 
 def _check_model(robot: Robot) -> mujoco.MjModel:

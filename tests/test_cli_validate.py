@@ -65,3 +65,24 @@ def test_save_plan_round_trips(tmp_path):
     assert main(["validate", "--robot", "ur5", "--skill", "push_neg_y", "--save-plan", str(out)]) == 0
     plan = skills.SkillPlan.from_json(out.read_text())
     assert plan.skill == "push_neg_y" and np.isfinite(plan.duration_s)
+
+
+def test_a_clearance_at_the_checks_cap_reads_as_a_bound(capsys):
+    from robots.validate import CLEARANCE_MARGIN_M, clearance_text
+
+    assert clearance_text(CLEARANCE_MARGIN_M) == ">= 20.0 mm"
+    assert clearance_text(0.0123) == "12.3 mm"
+    assert main(["validate", "--robot", "kinova_gen3_7dof", "--skill", "scoop"]) == 0
+    out = capsys.readouterr().out
+    assert "min clearance" in out and "table >= 20.0 mm" in out  # the scoop never comes near the table
+
+
+def test_validate_all_into_a_closed_pipe_ends_quietly():
+    """`repeat-feeding validate --all | head -2`: no BrokenPipeError traceback, exit 0."""
+    import subprocess
+    import sys
+
+    p = subprocess.run(f"{sys.executable} -m repeat_feeding validate --all | head -2", shell=True,
+                       capture_output=True, text=True, timeout=300)
+    assert len(p.stdout.splitlines()) == 2
+    assert "Traceback" not in p.stderr and "BrokenPipeError" not in p.stderr, p.stderr

@@ -57,6 +57,7 @@ def _parse_food(text: str | None) -> tuple[float, float, float]:
 def run(args: argparse.Namespace) -> int:
     import robots
     import skills
+    from robots.validate import REQUIRED_CLEARANCE_M, clearance_text
     from robots.validation_cases import food_at, plan_skill, run_matrix
 
     if args.all:
@@ -81,8 +82,9 @@ def run(args: argparse.Namespace) -> int:
             for r in rows:
                 mark = "ok " if r["feasible"] else "NO "
                 why = "" if r["feasible"] else f"  <- {r['reasons'][0]}"
+                margin = clearance_text(r["clearance_margin_m"] + REQUIRED_CLEARANCE_M, REQUIRED_CLEARANCE_M)
                 print(f"{mark} {r['robot']:18s} {r['skill']:11s} food {tuple(r['food'])}  "
-                      f"clearance margin {1e3 * r['clearance_margin_m']:5.1f} mm{why}")
+                      f"clearance margin {margin:>10s}{why}")
             print(f"{n_ok}/{len(rows)} feasible; smallest clearance margin of a feasible case "
                   f"{1e3 * least:.1f} mm (clearances are measured up to 20 mm)")
         return 0 if n_ok == len(rows) else 1
