@@ -110,11 +110,17 @@ def test_ctrl_c_during_the_simulation_leaves_no_plan(tmp_path):
     assert not out.exists() or not list(out.glob(".plan.json*"))
 
 
-def test_arch_gpu_without_a_gpu_is_a_clear_error(tmp_path, capsys):
+def test_arch_gpu_without_a_gpu_is_a_clear_error(tmp_path, capsys, monkeypatch):
     import mpm
 
     if mpm.runtime.cuda_available():
         pytest.skip("a CUDA GPU is present")
+    from repeat_feeding import pipeline
+
+    def no_run(*a, **k):
+        raise AssertionError("the plate was perceived before the arch was checked")
+
+    monkeypatch.setattr(pipeline, "run_plate", no_run)
     assert main(["demo", "--plate", "plate_08", "--arch", "gpu", "--out", str(tmp_path), "--quiet"]) == 2
     err = capsys.readouterr().err
     assert "arch" in err and "--arch cpu" in err

@@ -65,6 +65,12 @@ def _run(obs, args) -> int:
     if args.robot not in robots.available() and not args.robot.endswith(".toml"):
         raise UsageError(f"unknown robot {args.robot!r}; available: {', '.join(robots.available())}")
     cfg = _config(args)
+    if cfg.arch == "gpu":
+        import mpm
+
+        # before segmentation and reconstruction, not after them
+        if not mpm.runtime.cuda_available():
+            raise UsageError("--arch gpu: no usable CUDA GPU on this machine (use --arch auto or --arch cpu)")
     say = (lambda m: None) if args.quiet else (lambda m: print(f"[repeat] {m}", file=sys.stderr, flush=True))
     result = run_plate(obs, cfg, progress=say)
     files = write_outputs(Path(args.out), obs, result)
