@@ -12,6 +12,7 @@ from __future__ import annotations
 import builtins
 import math
 import tomllib
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -21,6 +22,9 @@ from skills import Plate
 
 from .errors import RobotConfigError
 from .transforms import Transform
+
+#: The 2-DoF utensil's joints, in the order of its limits tables.
+UTENSIL_JOINTS = ("utensil_pitch", "utensil_roll")
 
 CONFIG_DIR = Path(__file__).parent / "configs"
 MODEL_SOURCES = ("mjcf", "example-robot-data")
@@ -209,13 +213,16 @@ class _Reader:
                                    f"unknown keys {unknown} at {where}; allowed: {', '.join(sorted(allowed))}")
 
 
-def _limits(r: _Reader, n: int) -> JointLimits:
+def _limits(r: _Reader, names: Sequence[str]) -> JointLimits:
+    """The limits table of the joints ``names`` (their order); messages name the joint."""
+    n = len(names)
     pmin = r.vec("position_min", n, allow_inf=True)
     pmax = r.vec("position_max", n, allow_inf=True)
     bad = np.nonzero(pmin >= pmax)[0]
     if bad.size:
         i = int(bad[0])
-        raise r.err("position_min", f"joint {i}: position_min {pmin[i]} must be below position_max {pmax[i]}")
+        raise r.err("position_min", f"joint {names[i]} (entry {i + 1} of {n}): position_min {pmin[i]} "
+                                    f"must be below position_max {pmax[i]}")
     return JointLimits(pmin, pmax, r.vec("velocity", n, positive=True), r.vec("acceleration", n, positive=True),
                        r.vec("jerk", n, positive=True))
 
@@ -265,7 +272,7 @@ def load_config(path: str | Path) -> RobotConfig:
     n = len(joints)
     lim = r.table("limits")
     lim.check_known({"position_min", "position_max", "velocity", "acceleration", "jerk", "source"})
-    arm_limits = _limits(lim, n)
+    arm_limits = _limits(lim, joints)
     home = arm.vec("home", n)
     out = np.nonzero((home < arm_limits.position_min) | (home > arm_limits.position_max))[0]
     if out.size:
@@ -276,7 +283,7 @@ def load_config(path: str | Path) -> RobotConfig:
     ut.check_known({"mount", "limits"})
     ul = ut.table("limits")
     ul.check_known({"position_min", "position_max", "velocity", "acceleration", "jerk", "source"})
-    utensil_limits = _limits(ul, 2)
+    utensil_limits = _limits(ul, UTENSIL_JOINTS)
     cam = r.table("camera")
     cam.check_known({"name", "mount", "pose", "look_at", "width", "height", "fx", "fy", "cx", "cy", "model"})
     cam_pose = cam.transform("pose")

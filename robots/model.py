@@ -25,7 +25,6 @@ from .errors import ModelFileError, RobotConfigError
 from .transforms import Transform, rot_x
 
 UTENSIL_XML = Path(__file__).parent / "models" / "utensil" / "utensil.xml"
-UTENSIL_JOINTS = ("utensil_pitch", "utensil_roll")
 ARM_BITS, UTENSIL_BITS, ENV_BITS = (1, 7), (2, 5), (4, 3)
 TINE_GEOMS = ("tine_0", "tine_1", "tine_2", "tine_3", "utensil_head_col")
 PLATE_THICKNESS_M = 0.008
@@ -155,8 +154,10 @@ def build_spec(cfg: RobotConfig) -> mujoco.MjSpec:
     joint_names = {j.name for j in spec.joints}
     for j in cfg.arm_joints:
         if j not in joint_names:
+            hint = (" (a joint the URDF declares fixed is merged into its parent link when MuJoCo loads it, "
+                    "so it is no joint here)" if cfg.model_source == "example-robot-data" else "")
             raise RobotConfigError(str(cfg.path), "arm.joints",
-                                   f"joint {j!r} is not in the model; it has: {', '.join(sorted(joint_names))}")
+                                   f"joint {j!r} is not in the model; it has: {', '.join(sorted(joint_names))}{hint}")
     _set_bits(spec.geoms, ARM_BITS)
     flange = spec.body(cfg.flange)
     if flange is None:

@@ -9,9 +9,9 @@ import numpy as np
 
 from skills import Plate
 
-from .config import JointLimits, RobotConfig, config_paths, load_config
+from .config import UTENSIL_JOINTS, JointLimits, RobotConfig, config_paths, load_config
 from .errors import UnknownRobotError
-from .model import ENV_BITS, TINE_GEOMS, UTENSIL_JOINTS, build_model
+from .model import ENV_BITS, TINE_GEOMS, build_model
 from .transforms import Transform
 
 

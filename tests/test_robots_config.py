@@ -114,3 +114,23 @@ def test_unknown_joint_lists_model_joints(tmp_path):
     with pytest.raises(robots.RobotConfigError) as e:
         robots.load(str(p))
     assert "joint_8" in str(e.value) and "joint_7" in str(e.value)
+
+
+def test_a_limits_error_names_the_joint_not_an_index(tmp_path):
+    text = _base_text().replace("position_min = [-inf, -2.24,", "position_min = [-inf, 2.5,", 1)
+    with pytest.raises(robots.RobotConfigError) as e:
+        load_config(_write(tmp_path, "kinova_gen3_7dof", text))
+    msg = str(e.value)
+    assert "joint_2 (entry 2 of 7)" in msg and "joint 1" not in msg
+    text = _base_text().replace("position_min = [-1.5707963267948966, -inf]", "position_min = [2.0, -inf]")
+    with pytest.raises(robots.RobotConfigError, match="joint utensil_pitch"):
+        load_config(_write(tmp_path, "kinova_gen3_7dof", text))
+
+
+def test_a_joint_missing_from_a_urdf_model_hints_at_fixed_joints(tmp_path):
+    text = (CONFIG_DIR / "franka_panda.toml").read_text()
+    assert 'source = "example-robot-data"' in text
+    text = text.replace('"panda_joint7"', '"panda_joint8"', 1)
+    p = _write(tmp_path, "franka_panda", text)
+    with pytest.raises(robots.RobotConfigError, match="declares fixed is merged into its parent link"):
+        robots.load(str(p))
