@@ -235,13 +235,16 @@ def check_image_complete(path: str | Path) -> None:
         ObservationError: the file ends before its end-of-image marker.
     """
     p = Path(path)
-    data = p.read_bytes()
-    if data.startswith(_JPEG_SOI):
+    with p.open("rb") as f:  # only the head and the tail: the decoder reads the rest
+        head = f.read(len(_PNG_SIGNATURE))
+        f.seek(max(0, p.stat().st_size - 64))
+        tail = f.read()
+    if head.startswith(_JPEG_SOI):
         # an EOI in the last bytes (some writers pad after it)
-        if _JPEG_EOI not in data[-64:]:
+        if _JPEG_EOI not in tail:
             raise ObservationError(f"{p}: truncated JPEG (no end-of-image marker): the file is incomplete or corrupt")
-    elif data.startswith(_PNG_SIGNATURE):
-        if _PNG_IEND not in data[-64:]:
+    elif head.startswith(_PNG_SIGNATURE):
+        if _PNG_IEND not in tail:
             raise ObservationError(f"{p}: truncated PNG (no IEND chunk): the file is incomplete or corrupt")
 
 

@@ -16,7 +16,7 @@ from typing import Protocol
 import numpy as np
 
 import robots
-import skills
+from robots.validation_cases import plan_skill
 from skills import FoodItem, Plate, SkillKind, SkillPlan
 
 from .decision import ACQUISITION_ACTIONS, after_execution
@@ -144,7 +144,7 @@ class _RunAndLook:
 def _acquire(ex: ItemExecution, item: FoodItem, success: np.ndarray, plate: Plate, robot, world: World) -> None:
     for i in np.argsort(-success, kind="stable"):
         skill = ACQUISITION_ACTIONS[int(i)]
-        plan = skills.get(skill).for_food(item, plate).plan(item, plate)
+        plan = plan_skill(skill, item, plate)
         rep = robots.validate(robot, plan, plate=robot.plate)
         if not rep.feasible:
             ex.notes.append(f"{skill} infeasible for the item as re-observed: {'; '.join(rep.reasons)}")

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 import robots
-import skills
+from robots.validation_cases import plan_skill
 from skills import FoodItem, Plate, SkillKind, SkillPlan
 
 from .decision import ACQUISITION_ACTIONS, PRE_ACQUISITION_ACTIONS, Candidate, Decision, decide
@@ -138,12 +138,6 @@ def plan_key(skill: str, after: str | None) -> str:
     return skill if after is None else f"{skill}@after:{after}"
 
 
-def skill_plan(skill: str, food: FoodItem, plate: Plate, neighbours: Sequence[FoodItem] = ()) -> SkillPlan:
-    """The plan of ``skill`` with parameters derived for ``food`` on ``plate`` (the other items
-    of the plate as ``neighbours``): what the loop simulates, validates and executes."""
-    return skills.get(skill).for_food(food, plate, neighbours=neighbours).plan(food, plate)
-
-
 def neighbours_of(items: Sequence[FoodItem], index: int) -> tuple[FoodItem, ...]:
     """Every item of the plate but ``items[index]``."""
     return tuple(it for k, it in enumerate(items) if k != index)
@@ -214,9 +208,9 @@ def run_plate(observation, config: LoopConfig, plate: Plate | None = None,
             food = _res.outcome_items.get(after, _item) if after else _item
             t0 = time.perf_counter()
             # the plan simulated for a pre-acquisition (derived with the same neighbours)
-            plan = _res.plans.get(skill) if after is None else None
+            plan = _res.plans.get(plan_key(skill, None)) if after is None else None
             if plan is None:
-                plan = skill_plan(skill, food, plate, neighbours_of(items, _i))
+                plan = plan_skill(skill, food, plate, neighbours_of(items, _i))
             rep = robots.validate(robot, plan, plate=placed)
             timer.add("validate", time.perf_counter() - t0)
             _res.plans[plan_key(skill, after)] = plan
@@ -335,7 +329,7 @@ def _simulate_item(observation, content, index: int, actions, plate: Plate, conf
     item = content.items[index].item
     sim_items = [SimItem.from_content(c) for c in content.items]
     neighbours = neighbours_of(list(content.food_items), index)
-    plans = {a: skill_plan(a, item, plate, neighbours) for a in actions}
+    plans = {a: plan_skill(a, item, plate, neighbours) for a in actions}
     res.plans.update(plans)
     camera = sim2real_camera(observation)
     say(f"item {index} ({item.food_class}): simulating {len(plans)} candidates")

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import NotRequired, TypedDict
 
@@ -59,9 +60,10 @@ class MatrixCase:
     report: ValidationReport
 
 
-def plan_skill(skill: str, food: FoodItem, plate: Plate) -> skills.SkillPlan:
-    """The skill's plan with parameters derived from the food (``for_food``)."""
-    return skills.get(skill).for_food(food, plate).plan(food, plate)
+def plan_skill(skill: str, food: FoodItem, plate: Plate, neighbours: Sequence[FoodItem] = ()) -> skills.SkillPlan:
+    """The skill's plan with parameters derived from the food (``for_food``; the plate's other
+    items as ``neighbours``, for the skills that leave room around the item)."""
+    return skills.get(skill).for_food(food, plate, neighbours=neighbours).plan(food, plate)
 
 
 def validate_skill(robot: Robot, skill: str, food: FoodItem) -> ValidationReport:
