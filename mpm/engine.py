@@ -49,6 +49,15 @@ W_FORK_LO, W_FORK_HI = 16, 19  # tip-frame bounding box of the fork boxes, m
 W_SIDE, W_SIDE_BAND, W_BLADE_LO, W_BLADE_HI = 24, 25, 26, 29
 WORLD = 32
 
+# crack layout (per copy): the plane a cut left, unit normal (3) and offset (1) (n . x = d,
+# scene frame) | two in-plane axes (3 + 3) | the mask's centre, the tip where the cut began (3),
+# m | 1 once a cut has begun
+CG_N, CG_D, CG_E1, CG_E2, CG_O, CG_HAS = 0, 3, 4, 7, 10, 13
+CRACK_GEO = 16
+# The area the blade swept, a raster in the crack's plane: CRACK_CELLS^2 cells of half a grid
+# cell each, centred on CG_O (+-16 dx: a stroke's length and the blade's, with room)
+CRACK_CELLS = 64
+
 
 def bucket(n: int, floor: int = 16384) -> int:
     """Smallest power of two >= max(n, floor).
@@ -264,20 +273,33 @@ class Engine:
         # the side of the fork's blade the particle is on while it is near the blade (+1 / -1 in
         # the tip frame's y, the tines' face normal), 0 elsewhere (CPIC's particle tag)
         self.side = ti.field(ti.i32)
-        # The crack a passing blade left: the particle's side (+1 / -1, 0 for none) of the plane
-        # (unit normal (3), offset (1): n . x = d, scene frame) where the blade cut past it. It
-        # stays after the blade has gone, so that the halves do not share grid nodes again.
+        # The particle's side (+1 / -1) of its copy's crack while it is within the crack's zone
+        # (the band about the plane, over the area the blade swept), 0 elsewhere. Taken once on
+        # entering the zone and kept while there, so that the halves do not share grid nodes
+        # again after the blade has gone.
         self.crack_side = ti.field(ti.i32)
-        self.crack = ti.Vector.field(4, ti.f32)
         fb.dense(ti.i, capacity).place(self.x, self.v, self.C, self.F, self.Jp, self.vol, self.mat, self.A, self.side,
-                                       self.crack_side, self.crack)
+                                       self.crack_side)
         # -- grid (K copies) -----------------------------------------------------------
         self.grid_p = ti.Vector.field(4, ti.i64)  # fixed-point momentum (3) and mass, per part
         self.grid_v = ti.Vector.field(3, ti.f32)  # node velocity after the grid step, m/s
         fb.dense(ti.ijkl, (batch * self.parts,) + self.grid).place(self.grid_p)
         fb.dense(ti.ijkl, (batch,) + self.grid).place(self.grid_v)
+        # A second velocity field for cracks (multi-field MPM, Nairn 2003): a node near a crack
+        # holds its own side's food in grid_p / grid_v and, here, the food of the other side whose
+        # stencil reaches across. Each side then moves on a full stencil (a free surface that
+        # conserves momentum), and the two fields meet only by contact.
+        self.grid_p2 = ti.Vector.field(4, ti.i64)
+        self.grid_v2 = ti.Vector.field(3, ti.f32)
+        fb.dense(ti.ijkl, (batch,) + self.grid).place(self.grid_p2, self.grid_v2)
         self.live = ti.field(ti.i32)  # 0: the copy is frozen (its plan is done): skipped
         fb.dense(ti.i, batch).place(self.live)
+        # The crack a cut left, a property of space per copy (CG_* layout): where the blade's
+        # faces swept, a particle does not share grid nodes across the plane.
+        self.crack_geo = ti.field(ti.f32)
+        fb.dense(ti.ij, (batch, CRACK_GEO)).place(self.crack_geo)
+        self.crack_mask = ti.field(ti.i32)  # 1 where the blade's sheet has passed
+        fb.dense(ti.ijk, (batch, CRACK_CELLS, CRACK_CELLS)).place(self.crack_mask)
         # 1 where some particle scattered into a BLOCK^3 block this substep: the grid pass
         # visits only those (food covers a few percent of a plate's domain).
         self.active = ti.field(ti.i32)
@@ -333,17 +355,90 @@ class Engine:
         return out
 
     @ti.func
-    def _update_side(self, p, b, row):
+    def _grow_crack(self, b, row, dx):
+        """Copy b's crack: set on the first substep of a cutting stroke that moves the blade along
+        its own faces (a blade moving along its normal pushes; a flip's slide under an item
+        separates it from the plate, not from itself), then grown by the blade sheet's area on
+        every such substep while the blade stays in that plane."""
+        if self.fork_state[row, b, FS_ACTIVE] > 0 and self.fork_state[row, b, FS_CUTTING] > 0:
+            Rm = self._fork_rot(b, row)
+            tip = self._fork_tip(b, row)
+            vel = self._fork_vel(b, row)
+            n_w = Rm @ ti.Vector([0.0, 1.0, 0.0])
+            speed = vel.norm()
+            if speed > 1e-6 and ti.abs(n_w.dot(vel)) < 0.5 * speed:
+                ok = 1
+                if self.crack_geo[b, CG_HAS] == 0:
+                    e1 = Rm @ ti.Vector([1.0, 0.0, 0.0])
+                    e2 = Rm @ ti.Vector([0.0, 0.0, 1.0])
+                    for a in ti.static(range(3)):
+                        self.crack_geo[b, CG_N + a] = n_w[a]
+                        self.crack_geo[b, CG_E1 + a] = e1[a]
+                        self.crack_geo[b, CG_E2 + a] = e2[a]
+                        self.crack_geo[b, CG_O + a] = tip[a]
+                    self.crack_geo[b, CG_D] = n_w.dot(tip)
+                    self.crack_geo[b, CG_HAS] = 1.0
+                else:
+                    n0 = ti.Vector([self.crack_geo[b, CG_N + a] for a in ti.static(range(3))])
+                    # one crack per copy: a stroke in another plane does not extend it
+                    if n0.dot(n_w) < 0.99 or ti.abs(n0.dot(tip) - self.crack_geo[b, CG_D]) > 0.25 * self.world[W_SIDE_BAND]:
+                        ok = 0
+                if ok == 1:
+                    e1 = ti.Vector([self.crack_geo[b, CG_E1 + a] for a in ti.static(range(3))])
+                    e2 = ti.Vector([self.crack_geo[b, CG_E2 + a] for a in ti.static(range(3))])
+                    o = ti.Vector([self.crack_geo[b, CG_O + a] for a in ti.static(range(3))])
+                    h = 0.5 * dx
+                    half = 0.5 * CRACK_CELLS
+                    # the sheet's corners in mask cells, then every cell centre of their box
+                    # that lies on the sheet
+                    lo = ti.Vector([1e9, 1e9])
+                    hi = ti.Vector([-1e9, -1e9])
+                    for cx, cz in ti.static(((0, 0), (0, 1), (1, 0), (1, 1))):
+                        corner = tip + Rm @ ti.Vector([self.world[W_BLADE_LO if cx == 0 else W_BLADE_HI], 0.0,
+                                                       self.world[(W_BLADE_LO if cz == 0 else W_BLADE_HI) + 2]])
+                        uv = ti.Vector([e1.dot(corner - o), e2.dot(corner - o)]) / h + half
+                        lo = ti.min(lo, uv)
+                        hi = ti.max(hi, uv)
+                    i0 = ti.max(0, ti.cast(ti.floor(lo[0]), ti.i32))
+                    i1 = ti.min(CRACK_CELLS - 1, ti.cast(ti.floor(hi[0]), ti.i32))
+                    j0 = ti.max(0, ti.cast(ti.floor(lo[1]), ti.i32))
+                    j1 = ti.min(CRACK_CELLS - 1, ti.cast(ti.floor(hi[1]), ti.i32))
+                    for i in range(i0, i1 + 1):
+                        for j in range(j0, j1 + 1):
+                            c = o + ((i + 0.5 - half) * h) * e1 + ((j + 0.5 - half) * h) * e2
+                            pl = Rm.transpose() @ (c - tip)
+                            if self._over_blade(pl) == 1:
+                                self.crack_mask[b, i, j] = 1
+
+    @ti.func
+    def _crack_distance(self, b, xw):
+        """Signed distance of the point xw from copy b's crack plane, m."""
+        return (self.crack_geo[b, CG_N] * xw[0] + self.crack_geo[b, CG_N + 1] * xw[1]
+                + self.crack_geo[b, CG_N + 2] * xw[2] - self.crack_geo[b, CG_D])
+
+    @ti.func
+    def _in_crack_zone(self, p, b, dx):
+        """1 if particle p lies within the band about copy b's crack, where the blade swept."""
+        out = 0
+        if self.crack_geo[b, CG_HAS] > 0:
+            xp = self.x[p]
+            if ti.abs(self._crack_distance(b, xp)) < self.world[W_SIDE_BAND]:
+                e1 = ti.Vector([self.crack_geo[b, CG_E1 + a] for a in ti.static(range(3))])
+                e2 = ti.Vector([self.crack_geo[b, CG_E2 + a] for a in ti.static(range(3))])
+                o = ti.Vector([self.crack_geo[b, CG_O + a] for a in ti.static(range(3))])
+                half = 0.5 * CRACK_CELLS
+                i = ti.cast(ti.floor(e1.dot(xp - o) / (0.5 * dx) + half), ti.i32)
+                j = ti.cast(ti.floor(e2.dot(xp - o) / (0.5 * dx) + half), ti.i32)
+                if i >= 0 and i < CRACK_CELLS and j >= 0 and j < CRACK_CELLS:
+                    out = self.crack_mask[b, i, j]
+        return out
+
+    @ti.func
+    def _update_side(self, p, b, row, dx):
         """CPIC's particle tag: a particle over the blade and within the band takes the side it
         is on when it arrives and keeps it while it stays (so it cannot tunnel through the
-        blade); elsewhere it has none. A crack the particle has crossed (pushed back over the
-        plane it was cut along by more than a quarter cell) no longer separates it."""
-        cs = self.crack_side[p]
-        if cs != 0:
-            c = self.crack[p]
-            dist = (c[0] * self.x[p][0] + c[1] * self.x[p][1] + c[2] * self.x[p][2] - c[3]) * ti.cast(cs, ti.f32)
-            if dist < -0.125 * self.world[W_SIDE_BAND]:
-                self.crack_side[p] = 0
+        blade); elsewhere it has none. The crack tag likewise: taken on entering the crack's
+        zone (the blade's tag if it has one) and kept while the particle stays in the zone."""
         s = 0
         if self.fork_state[row, b, FS_ACTIVE] > 0:
             pl = self._fork_rot(b, row).transpose() @ (self.x[p] - self._fork_tip(b, row))
@@ -351,28 +446,26 @@ class Engine:
                 s = self.side[p]
                 if s == 0:
                     s = 1 if pl[1] >= 0 else -1
-                # A cutting stroke moving along the blade's own faces leaves a crack the particle
-                # remembers. (A blade moving along its normal pushes; a flip's slide under an
-                # item separates it from the plate, not from itself: neither leaves one.)
-                if self.crack_side[p] == 0 and self.fork_state[row, b, FS_CUTTING] > 0:
-                    Rm = self._fork_rot(b, row)
-                    tip = self._fork_tip(b, row)
-                    n_w = Rm @ ti.Vector([0.0, 1.0, 0.0])
-                    v_obj = self._fork_vel(b, row) + self._fork_omega(b, row).cross(self.x[p] - tip)
-                    speed = v_obj.norm()
-                    if speed > 1e-6 and ti.abs(n_w.dot(v_obj)) < 0.5 * speed:
-                        self.crack_side[p] = s
-                        self.crack[p] = ti.Vector([n_w[0], n_w[1], n_w[2], n_w.dot(tip)])
         self.side[p] = s
+        cs = 0
+        if self._in_crack_zone(p, b, dx) == 1:
+            cs = self.crack_side[p]
+            if cs == 0:
+                n0 = ti.Vector([self.crack_geo[b, CG_N + a] for a in ti.static(range(3))])
+                nb = self._fork_rot(b, row) @ ti.Vector([0.0, 1.0, 0.0])
+                if s != 0 and self.fork_state[row, b, FS_ACTIVE] > 0:
+                    cs = s if n0.dot(nb) > 0 else -s  # the blade's tag, in the crack's normal
+                else:
+                    cs = 1 if self._crack_distance(b, self.x[p]) >= 0 else -1
+        self.crack_side[p] = cs
 
     @ti.func
-    def _across_crack(self, p, xg):
+    def _across_crack(self, p, b, xg):
         """1 if the grid node at xg lies across particle p's crack plane from it."""
         out = 0
         cs = self.crack_side[p]
         if cs != 0:
-            c = self.crack[p]
-            if (c[0] * xg[0] + c[1] * xg[1] + c[2] * xg[2] - c[3]) * ti.cast(cs, ti.f32) < 0:
+            if self._crack_distance(b, xg) * ti.cast(cs, ti.f32) < 0:
                 out = 1
         return out
 
@@ -414,9 +507,12 @@ class Engine:
             skip = 0
             if s != 0:  # a tagged particle writes nothing to nodes across the blade
                 skip = self._other_side(origin + I * dx, tip, Rm, s)
-            if cracked and skip == 0:  # nor across the crack it was cut along
-                skip = self._across_crack(p, origin + I * dx)
-            if skip == 0:
+            spill = 0
+            if cracked and skip == 0:  # across the crack it was cut along: the other field
+                spill = self._across_crack(p, b, origin + I * dx)
+            if spill == 1:
+                self.grid_p2[b, I[0], I[1], I[2]] += q
+            elif skip == 0:
                 if ti.static(atomic):
                     self.grid_p[lane, I[0], I[1], I[2]] += q
                 else:
@@ -427,89 +523,115 @@ class Engine:
 
     @ti.func
     def _grid_node(self, b, i, j, k, nx, ny, nz, origin, dx, dt, gravity, q_scale, row, skin):
-        """One grid node: momentum -> velocity, gravity, ground / plate / fork contact, walls."""
-
+        """One grid node: momentum -> velocity, gravity, crack contact, ground / plate / fork
+        contact, walls; for each of its two fields."""
         g = ti.Vector([0, 0, 0, 0], ti.i64)
         for t in ti.static(range(self.parts)):  # the partial grids' exact integer sum
             gt = self.grid_p[b * self.parts + t, i, j, k]
             if (gt != 0).any():  # read once, then clear for the next P2G (saves a grid pass)
                 self.grid_p[b * self.parts + t, i, j, k] = ti.Vector([0, 0, 0, 0], ti.i64)
                 g += gt
+        g2 = self.grid_p2[b, i, j, k]
+        if (g2 != 0).any():
+            self.grid_p2[b, i, j, k] = ti.Vector([0, 0, 0, 0], ti.i64)
+        xg = origin + ti.Vector([i, j, k]) * dx
         v = ti.Vector([0.0, 0.0, 0.0])
+        v2 = ti.Vector([0.0, 0.0, 0.0])
+        m1 = ti.cast(g[3], ti.f32)
+        m2 = ti.cast(g2[3], ti.f32)
         if g[3] > 0:
-            m_counts = ti.cast(g[3], ti.f32)
-            v = ti.Vector([ti.cast(g[0], ti.f32), ti.cast(g[1], ti.f32), ti.cast(g[2], ti.f32)]) / m_counts
-            v += dt * gravity
-            xg = origin + ti.Vector([i, j, k]) * dx
-            if self.fork_state[row, b, FS_ACTIVE] > 0:
-                tip = ti.Vector([self.fork_state[row, b, FS_POS + a] for a in ti.static(range(3))])
-                d = xg - tip
-                fskin = self.world[W_FORK_SKIN]
-                Rm = ti.Matrix(
-                    [[self.fork_state[row, b, FS_ROT + 3 * r_ + c_] for c_ in ti.static(range(3))] for r_ in ti.static(range(3))]
-                )
-                pl = Rm.transpose() @ d  # node in the tip frame
-                blo = ti.Vector([self.world[W_FORK_LO + a] for a in ti.static(range(3))]) - fskin
-                bhi = ti.Vector([self.world[W_FORK_HI + a] for a in ti.static(range(3))]) + fskin
-                if (pl > blo).all() and (pl < bhi).all():  # cheap rejection before the boxes
-                    phi = 1e9
-                    nl = ti.Vector([0.0, 0.0, 1.0])
-                    for bi in range(ti.cast(self.world[W_FORK_NBOX], ti.i32)):
-                        bx = self.fork_box[bi]
-                        pb, nb = _box_sdf(pl, ti.Vector([bx[0], bx[1], bx[2]]), ti.Vector([bx[3], bx[4], bx[5]]))
-                        if pb < phi:
-                            phi, nl = pb, nb
-                    if phi < fskin:
-                        vel = ti.Vector([self.fork_state[row, b, FS_VEL + a] for a in ti.static(range(3))])
-                        om = ti.Vector([self.fork_state[row, b, FS_OMEGA + a] for a in ti.static(range(3))])
-                        v_obj = vel + om.cross(d)
-                        # Without side-aware transfers, a blade moving along its own faces
-                        # (cutting) pushes the food aside at its speed, as a wedge of 45 deg
-                        # half-angle would: else nodes whose normals are perpendicular to the
-                        # motion would let a thin blade pass through the food instead of
-                        # splitting it. With them, the particle tags keep the sides apart and
-                        # the blade need not shove the food.
-                        n_w = Rm @ nl
-                        speed = v_obj.norm()
-                        vn_min = 0.0
-                        if self.world[W_SIDE] == 0 and speed > 1e-6 and ti.abs(n_w.dot(v_obj)) < 0.5 * speed:
-                            vn_min = speed
-                        v_new = _coulomb(v, v_obj, n_w, self.fork_state[row, b, FS_MU], vn_min)
-                        # impulse the node gives the fork = -(its momentum change), N s
-                        imp = -(m_counts / q_scale) * (v_new - v)
-                        so = ti.Vector([self.fork_state[row, b, FS_SENSOR + a] for a in ti.static(range(3))])
-                        mom_arm = (xg - so).cross(imp)
-                        wr = ti.Vector([imp[0], imp[1], imp[2], mom_arm[0], mom_arm[1], mom_arm[2]]) * WRENCH_SCALE
-                        self.wrench[b] += ti.cast(wr, ti.i64)
-                        v = v_new
-            # The fork first, then the plate and the ground: the food between the fork and a
-            # rigid surface must not be pressed through it (the fork feels it as a hard stop).
-            if self.world[W_HAS_GROUND] > 0 and xg[2] < self.world[W_GROUND_Z] + skin:
-                v = _coulomb(v, ti.Vector([0.0, 0.0, 0.0]), ti.Vector([0.0, 0.0, 1.0]), self.world[W_GROUND_MU], 0.0)
-            pc = ti.Vector([self.world[W_PLATE_C], self.world[W_PLATE_C + 1], self.world[W_PLATE_C + 2]])
-            if self.world[W_HAS_PLATE] > 0 and xg[2] - pc[2] < self.world[W_PLATE_RH] + skin:
-                d = xg - pc
-                r = ti.sqrt(d[0] * d[0] + d[1] * d[1])
-                R, rw = self.world[W_PLATE_R], self.world[W_PLATE_RW]
-                rh, th = self.world[W_PLATE_RH], self.world[W_PLATE_T]
-                phi1, g1 = _box2_sdf(r, d[2], 0.0, -th / 2, R + rw, th / 2)
-                phi2, g2 = _box2_sdf(r, d[2], R + rw / 2, (rh - th) / 2, rw / 2, (rh + th) / 2)
-                phi, gr = phi1, g1
-                if phi2 < phi1:
-                    phi, gr = phi2, g2
-                if phi < skin:
-                    er = ti.Vector([1.0, 0.0])
-                    if r > 1e-9:
-                        er = ti.Vector([d[0], d[1]]) / r
-                    n = ti.Vector([gr[0] * er[0], gr[0] * er[1], gr[1]])
-                    v = _coulomb(v, ti.Vector([0.0, 0.0, 0.0]), n.normalized(), self.world[W_PLATE_MU], 0.0)
-            # domain walls are free-slip: no motion out of the domain
-            I = ti.Vector([i, j, k])
-            nI = ti.Vector([nx, ny, nz])
-            for a in ti.static(range(3)):
-                if (I[a] < WALL_CELLS and v[a] < 0) or (I[a] > nI[a] - 1 - WALL_CELLS and v[a] > 0):
-                    v[a] = 0.0
+            v = ti.Vector([ti.cast(g[0], ti.f32), ti.cast(g[1], ti.f32), ti.cast(g[2], ti.f32)]) / m1 + dt * gravity
+        if g2[3] > 0:
+            v2 = ti.Vector([ti.cast(g2[0], ti.f32), ti.cast(g2[1], ti.f32), ti.cast(g2[2], ti.f32)]) / m2 + dt * gravity
+        if g[3] > 0 and g2[3] > 0:
+            # The crack's faces: where the two sides approach along its normal they move
+            # together along it (frictionless, inelastic contact); apart, each is free.
+            sig = 1.0 if self._crack_distance(b, xg) >= 0 else -1.0
+            n = sig * ti.Vector([self.crack_geo[b, CG_N + a] for a in ti.static(range(3))])
+            if (v - v2).dot(n) < 0:
+                vcm = (m1 * v.dot(n) + m2 * v2.dot(n)) / (m1 + m2)
+                v += (vcm - v.dot(n)) * n
+                v2 += (vcm - v2.dot(n)) * n
+        if g[3] > 0:
+            v = self._node_bc(b, v, m1, xg, i, j, k, nx, ny, nz, q_scale, row, skin)
+        if g2[3] > 0:
+            v2 = self._node_bc(b, v2, m2, xg, i, j, k, nx, ny, nz, q_scale, row, skin)
         self.grid_v[b, i, j, k] = v
+        self.grid_v2[b, i, j, k] = v2
+
+    @ti.func
+    def _node_bc(self, b, v_in, m_counts, xg, i, j, k, nx, ny, nz, q_scale, row, skin):
+        """A node velocity (m/s) after the fork, the plate, the ground and the walls."""
+        v = v_in
+        if self.fork_state[row, b, FS_ACTIVE] > 0:
+            tip = ti.Vector([self.fork_state[row, b, FS_POS + a] for a in ti.static(range(3))])
+            d = xg - tip
+            fskin = self.world[W_FORK_SKIN]
+            Rm = ti.Matrix(
+                [[self.fork_state[row, b, FS_ROT + 3 * r_ + c_] for c_ in ti.static(range(3))] for r_ in ti.static(range(3))]
+            )
+            pl = Rm.transpose() @ d  # node in the tip frame
+            blo = ti.Vector([self.world[W_FORK_LO + a] for a in ti.static(range(3))]) - fskin
+            bhi = ti.Vector([self.world[W_FORK_HI + a] for a in ti.static(range(3))]) + fskin
+            if (pl > blo).all() and (pl < bhi).all():  # cheap rejection before the boxes
+                phi = 1e9
+                nl = ti.Vector([0.0, 0.0, 1.0])
+                for bi in range(ti.cast(self.world[W_FORK_NBOX], ti.i32)):
+                    bx = self.fork_box[bi]
+                    pb, nb = _box_sdf(pl, ti.Vector([bx[0], bx[1], bx[2]]), ti.Vector([bx[3], bx[4], bx[5]]))
+                    if pb < phi:
+                        phi, nl = pb, nb
+                if phi < fskin:
+                    vel = ti.Vector([self.fork_state[row, b, FS_VEL + a] for a in ti.static(range(3))])
+                    om = ti.Vector([self.fork_state[row, b, FS_OMEGA + a] for a in ti.static(range(3))])
+                    v_obj = vel + om.cross(d)
+                    # Without side-aware transfers, a blade moving along its own faces
+                    # (cutting) pushes the food aside at its speed, as a wedge of 45 deg
+                    # half-angle would: else nodes whose normals are perpendicular to the
+                    # motion would let a thin blade pass through the food instead of
+                    # splitting it. With them, the particle tags keep the sides apart and
+                    # the blade need not shove the food.
+                    n_w = Rm @ nl
+                    speed = v_obj.norm()
+                    vn_min = 0.0
+                    if self.world[W_SIDE] == 0 and speed > 1e-6 and ti.abs(n_w.dot(v_obj)) < 0.5 * speed:
+                        vn_min = speed
+                    v_new = _coulomb(v, v_obj, n_w, self.fork_state[row, b, FS_MU], vn_min)
+                    # impulse the node gives the fork = -(its momentum change), N s
+                    imp = -(m_counts / q_scale) * (v_new - v)
+                    so = ti.Vector([self.fork_state[row, b, FS_SENSOR + a] for a in ti.static(range(3))])
+                    mom_arm = (xg - so).cross(imp)
+                    wr = ti.Vector([imp[0], imp[1], imp[2], mom_arm[0], mom_arm[1], mom_arm[2]]) * WRENCH_SCALE
+                    self.wrench[b] += ti.cast(wr, ti.i64)
+                    v = v_new
+        # The fork first, then the plate and the ground: the food between the fork and a
+        # rigid surface must not be pressed through it (the fork feels it as a hard stop).
+        if self.world[W_HAS_GROUND] > 0 and xg[2] < self.world[W_GROUND_Z] + skin:
+            v = _coulomb(v, ti.Vector([0.0, 0.0, 0.0]), ti.Vector([0.0, 0.0, 1.0]), self.world[W_GROUND_MU], 0.0)
+        pc = ti.Vector([self.world[W_PLATE_C], self.world[W_PLATE_C + 1], self.world[W_PLATE_C + 2]])
+        if self.world[W_HAS_PLATE] > 0 and xg[2] - pc[2] < self.world[W_PLATE_RH] + skin:
+            d = xg - pc
+            r = ti.sqrt(d[0] * d[0] + d[1] * d[1])
+            R, rw = self.world[W_PLATE_R], self.world[W_PLATE_RW]
+            rh, th = self.world[W_PLATE_RH], self.world[W_PLATE_T]
+            phi1, g1 = _box2_sdf(r, d[2], 0.0, -th / 2, R + rw, th / 2)
+            phi2, g2 = _box2_sdf(r, d[2], R + rw / 2, (rh - th) / 2, rw / 2, (rh + th) / 2)
+            phi, gr = phi1, g1
+            if phi2 < phi1:
+                phi, gr = phi2, g2
+            if phi < skin:
+                er = ti.Vector([1.0, 0.0])
+                if r > 1e-9:
+                    er = ti.Vector([d[0], d[1]]) / r
+                n = ti.Vector([gr[0] * er[0], gr[0] * er[1], gr[1]])
+                v = _coulomb(v, ti.Vector([0.0, 0.0, 0.0]), n.normalized(), self.world[W_PLATE_MU], 0.0)
+        # domain walls are free-slip: no motion out of the domain
+        I = ti.Vector([i, j, k])
+        nI = ti.Vector([nx, ny, nz])
+        for a in ti.static(range(3)):
+            if (I[a] < WALL_CELLS and v[a] < 0) or (I[a] > nI[a] - 1 - WALL_CELLS and v[a] > 0):
+                v[a] = 0.0
+        return v
 
     # -- the substep -------------------------------------------------------------------
     @ti.kernel
@@ -538,12 +660,16 @@ class Engine:
         I3 = ti.Matrix.identity(ti.f32, 3)
         # ---- P2G: constitutive update, then scatter momentum and mass -----------------
         side_aware = self.world[W_SIDE] > 0
+        if side_aware:
+            for b in range(self.batch):
+                if self.live[b] != 0:
+                    self._grow_crack(b, row, dx)
         for p in range(n_particles):
             b = p // n_per_copy
             if self.live[b] == 0:
                 continue
             if side_aware:
-                self._update_side(p, b, row)
+                self._update_side(p, b, row, dx)
             mi = self.mat[p]
             kind = self.mat_kind[mi]
             par = self.mat_par[mi]
@@ -670,8 +796,10 @@ class Engine:
                 if other == 1:
                     new_v += weight * v_proj
                     across += weight
-                elif cracked and self._across_crack(p, origin + I * dx) == 1:
-                    new_v += weight * self.v[p]  # across a crack: its own velocity, a free surface
+                elif cracked and self._across_crack(p, b, origin + I * dx) == 1:
+                    gv2 = self.grid_v2[b, I[0], I[1], I[2]]  # across a crack: its own side's field
+                    new_v += weight * gv2
+                    new_C += weight * gv2.outer_product(dpos)
                 else:
                     new_v += weight * gv
                     new_C += weight * gv.outer_product(dpos)
@@ -726,9 +854,12 @@ class Engine:
             self.Jp[p] = 1.0
             self.side[p] = 0
             self.crack_side[p] = 0
-            self.crack[p] = ti.Vector([0.0, 0.0, 0.0, 0.0])
             if self.mat_kind[self.mat[p]] == DRUCKER_PRAGER:
                 self.Jp[p] = 0.0
+        for b, k in self.crack_geo:
+            self.crack_geo[b, k] = 0.0
+        for b, i, j in self.crack_mask:
+            self.crack_mask[b, i, j] = 0
 
     @ti.kernel
     def clear_grid(self, n_live: ti.i32):

@@ -76,9 +76,11 @@ class Scene:
             grid nodes across the blade and reads, in their place, its own velocity projected
             against the blade (with Coulomb friction), and cannot tunnel through it. Where a
             stroke into the plate (a cut: ``Phase.plate_press_m`` set) moved the blade along its
-            faces, the particle also remembers the plane it was cut along and keeps to its side
-            of it after the blade has gone: the crack stays open. Without it food on both sides of a blade thinner than a cell
-            shares grid velocities, and a cut closes again behind the blade.
+            faces, the area it swept stays a crack after the blade has gone: food near it on
+            either side moves in its own grid velocity field (multi-field MPM), the two meeting
+            only in contact, so the crack stays open without gluing or pushing. Without it food
+            on both sides of a blade thinner than a cell shares grid velocities, and a cut closes
+            again behind the blade.
     """
 
     def __init__(

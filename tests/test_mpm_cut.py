@@ -208,6 +208,80 @@ def test_the_split_on_the_full_quality_grid_matches_the_fast_one():
         assert gap < 1.5 * Quality.FAST.settings.dx_m, (k, gap)  # within a cell and a half of the fast grid
 
 
+def _stroke_then_lift(plan: skills.SkillPlan) -> skills.SkillPlan:
+    """The plan's stroke, then straight up out of the food: no flick, the halves left touching."""
+    phases = {p.name: p for p in plan.phases}
+    stroke, flick = phases["cut"], phases["flick"]
+    n = flick.n
+    up = np.linspace(0.0, 0.05, n)[:, None] * np.array([0.0, 0.0, 1.0])
+    lift = dataclasses.replace(flick, name="lift", tip_pos_m=stroke.tip_pos_m[-1] + up,
+                               tip_quat=np.tile(stroke.tip_quat[-1], (n, 1)),
+                               pitch_rad=np.full(n, stroke.pitch_rad[-1]), roll_rad=np.full(n, stroke.roll_rad[-1]),
+                               plate_press_m=None)
+    upto = [p.name for p in plan.phases].index("cut") + 1
+    return dataclasses.replace(plan, phases=plan.phases[:upto] + (lift,))
+
+
+def _then(plan: skills.SkillPlan, after: skills.SkillPlan, gap_s: float = 0.05) -> skills.SkillPlan:
+    """``plan`` followed, gap_s later, by ``after``'s phases (its clock shifted)."""
+    t0 = float(plan.phases[-1].t_s[-1]) + gap_s - float(after.phases[0].t_s[0])
+    shifted = tuple(dataclasses.replace(p, name=f"then_{p.name}", t_s=p.t_s + t0) for p in after.phases)
+    return dataclasses.replace(plan, phases=plan.phases + shifted)
+
+
+@pytest.mark.slow
+def test_the_rest_of_a_cut_block_left_alone_stays_at_rest():
+    """The crack neither adds energy nor pulls: after the plan, a further second of settling
+    leaves the half by the crack still and where it was, and nothing speeds up. (An affine field
+    summed over one side of a crack reads a uniform motion as a velocity gradient, which feeds
+    back.)"""
+    item = _block("tofu")
+    cut = skills.get("cut").for_food(item, PLATE)
+    s, body, x0, after, x1 = _simulate("tofu", cut.plan(item, PLATE))
+    s.run(1.0)
+    x2, v2 = s.positions(body), s.velocities(body)
+    side = _sides(cut, x0, s.dx / 2.0 ** (1 / 3))
+    assert np.abs(v2[side == 2]).max() < 0.005, np.abs(v2[side == 2]).max()
+    assert np.linalg.norm(x2[side == 2].mean(axis=0) - x1[side == 2].mean(axis=0)) < 1e-3
+    assert np.abs(v2).max() < 0.05, np.abs(v2).max()
+
+
+@pytest.mark.slow
+def test_a_cut_piece_pushed_back_does_not_pass_into_the_rest():
+    """Cut, lift the blade straight out, then push the piece back against the rest: the two
+    sides' grid fields meet in contact, so the piece shoves the rest along instead of passing
+    into it."""
+    item = _block("jello")
+    cut = skills.get("cut").for_food(item, PLATE)
+    L, W, H = BLOCK
+    p = np.asarray(cut.point_xy)
+    n = np.array([math.cos(cut.line_angle_rad + math.pi / 2), math.sin(cut.line_angle_rad + math.pi / 2)])
+    toward_rest = n if n @ -p > 0 else -n  # the rest holds the block's centroid (the origin)
+    assert abs(toward_rest[0]) > 0.99  # the cut is across the block's long (x) axis
+    far = -L / 2 if toward_rest[0] > 0 else L / 2
+    piece = skills.FoodItem("jello", ((far + p[0]) / 2, 0.0, 0.0), extent_m=(abs(p[0] - far), W), height_m=H,
+                            volume_m3=abs(p[0] - far) * W * H, bite_sized=True)
+    push_name = "push_pos_x" if toward_rest[0] > 0 else "push_neg_x"
+    push = skills.get(push_name).for_food(piece, PLATE).plan(piece, PLATE)
+    approach, stroke = push.phases[0], push.phases[1]
+    travel = np.abs(stroke.tip_pos_m[:, 0] - stroke.tip_pos_m[0, 0])
+    keep = int(np.searchsorted(travel, 0.03)) + 1  # 30 mm of the push: into the rest, not to the rim
+    short = dataclasses.replace(stroke, **{f: getattr(stroke, f)[:keep] for f in
+                                           ("t_s", "tip_pos_m", "tip_quat", "pitch_rad", "roll_rad")})
+    plan = _then(_stroke_then_lift(cut.plan(item, PLATE)), dataclasses.replace(push, phases=(approach, short)))
+    s, body, x0, after, x1 = _simulate("jello", plan)
+    spacing = s.dx / 2.0 ** (1 / 3)
+    side = _sides(cut, x0, spacing)
+    d0 = (x0[:, :2] - p) @ toward_rest  # > 0 on the rest's side
+    d1 = (x1[:, :2] - p) @ toward_rest
+    shove = float(np.min(d1[side == 2]) - np.min(d0[side == 2]))
+    assert shove > 0.5 * s.dx, shove  # the rest was pushed along (its near face moved)
+    # the piece's leading particles stay behind the rest's nearest ones (the labelled particles
+    # start at least a spacing from the plane on either side)
+    overlap = float(np.max(d1[side == 1]) - np.min(d1[side == 2]))
+    assert overlap < 0.0, overlap
+
+
 WIDE = (0.075, 0.05, 0.018)  # wider than the tines reach: no stroke across it parts anything
 
 
