@@ -34,10 +34,11 @@ def test_demo_execute_writes_what_ran(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_demo_execute_carries_out_a_cut(tmp_path, capsys):
-    """plate_10's jello serving (108 x 102 mm, at the rim) gains from a corner cut in simulation;
-    --execute cuts it in the simulated plate, re-observes a bite-sized piece and acquires it."""
+    """plate_05's jello serving (wider than the tines reach) gains from a corner cut in
+    simulation; --execute cuts it in the simulated plate, re-observes a bite-sized piece and
+    acquires it."""
     out = tmp_path / "o"
-    assert main(["demo", "--plate", "plate_10", "--candidates", "cut", "--out", str(out), "--quiet", "--arch", "cpu",
+    assert main(["demo", "--plate", "plate_05", "--candidates", "cut", "--out", str(out), "--quiet", "--arch", "cpu",
                  "--execute"]) == 0
     runs = json.loads((out / "execution.json").read_text())["items"]
     jello = next(it for it in runs if it["food_class"] == "jello")
