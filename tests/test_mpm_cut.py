@@ -23,6 +23,7 @@ import mpm
 import skills
 from mpm.plate_press import lower_edge_height, press_to_plate, swept_fraction
 from repeat_feeding.simulate import Quality, speedup_for, window_plan
+from skills.plan import concatenate
 
 PLATE = skills.Plate()
 BLOCK = (0.06, 0.03, 0.02)  # x (major axis), y, z, m
@@ -223,10 +224,10 @@ def _stroke_then_lift(plan: skills.SkillPlan) -> skills.SkillPlan:
 
 
 def _then(plan: skills.SkillPlan, after: skills.SkillPlan, gap_s: float = 0.05) -> skills.SkillPlan:
-    """``plan`` followed, gap_s later, by ``after``'s phases (its clock shifted)."""
-    t0 = float(plan.phases[-1].t_s[-1]) + gap_s - float(after.phases[0].t_s[0])
-    shifted = tuple(dataclasses.replace(p, name=f"then_{p.name}", t_s=p.t_s + t0) for p in after.phases)
-    return dataclasses.replace(plan, phases=plan.phases + shifted)
+    """One plan: ``plan``'s phases, then, gap_s later, ``after``'s (renamed so no name repeats)."""
+    first, second = concatenate([plan, after], gap_s=gap_s)
+    renamed = tuple(dataclasses.replace(p, name=f"then_{p.name}") for p in second.phases)
+    return dataclasses.replace(first, phases=first.phases + renamed)
 
 
 @pytest.mark.slow
