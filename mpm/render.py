@@ -104,20 +104,35 @@ def render(scene, camera: Camera, copy: int = 0, radius_m: float | None = None) 
     Returns:
         rgb (H, W, 3) uint8 and depth (H, W) float32, m along the optical axis (0 = no return).
     """
+    rgb, depth, _ = render_indexed(scene, camera, copy=copy, radius_m=radius_m)
+    return rgb, depth
+
+
+def render_indexed(scene, camera: Camera, copy: int = 0,
+                   radius_m: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`render`, plus which particle each pixel shows.
+
+    Returns:
+        rgb (H, W, 3) uint8, depth (H, W) float32 m (0 = no return), and index (H, W) int64:
+        the index (into ``scene.positions(copy)``) of the particle whose splat is nearest the
+        camera at that pixel, -1 where the plate or nothing is seen.
+    """
     x = scene.positions(copy=copy)
     col = scene.colors()
     if radius_m is None:
         radius_m = 0.75 * (particle_spacing(scene) or 0.0)
     rgb, depth = _plate_background(scene, camera)
+    H, W = camera.height, camera.width
+    index = np.full((H, W), -1, np.int64)
     u, v, z = camera.project(x)
     ok = z > 1e-6
+    pid = np.flatnonzero(ok)
     u, v, z, col = u[ok], v[ok], z[ok], col[ok]
     # draw far to near so that the nearest particle is written last and wins each pixel
     order = np.argsort(-z, kind="stable")
-    u, v, z, col = u[order], v[order], z[order], col[order]
+    u, v, z, col, pid = u[order], v[order], z[order], col[order], pid[order]
     r_px = np.maximum(0.5, camera.fx * radius_m / z)
     rmax = int(math.ceil(r_px.max())) if len(r_px) else 0
-    H, W = camera.height, camera.width
     zbuf = np.where(depth > 0, depth, np.inf).astype(np.float64)
     for dv in range(-rmax, rmax + 1):
         for du in range(-rmax, rmax + 1):
@@ -125,10 +140,11 @@ def render(scene, camera: Camera, copy: int = 0, radius_m: float | None = None) 
             pu = np.round(u[sel] + du).astype(np.int64)
             pv = np.round(v[sel] + dv).astype(np.int64)
             inb = (pu >= 0) & (pu < W) & (pv >= 0) & (pv < H)
-            pu, pv, zz, cc = pu[inb], pv[inb], z[sel][inb], col[sel][inb]
+            pu, pv, zz, cc, ii = pu[inb], pv[inb], z[sel][inb], col[sel][inb], pid[sel][inb]
             near = zz < zbuf[pv, pu]
-            pu, pv, zz, cc = pu[near], pv[near], zz[near], cc[near]
+            pu, pv, zz, cc, ii = pu[near], pv[near], zz[near], cc[near], ii[near]
             zbuf[pv, pu] = zz  # repeated pixels: the last (nearest, by the sort) wins
             rgb[pv, pu] = cc
+            index[pv, pu] = ii
     depth = np.where(np.isfinite(zbuf), zbuf, 0.0).astype(np.float32)
-    return (np.clip(rgb, 0, 1) * 255 + 0.5).astype(np.uint8), depth
+    return (np.clip(rgb, 0, 1) * 255 + 0.5).astype(np.uint8), depth, index

@@ -106,11 +106,19 @@ def sim2real(scene_state, camera, radius_m: float | None = None, generator=None,
         the camera, camera_pose = T_plate_camera (the scene's plate frame; the scene frame if
         it has no plate), particle_spacing_m = the particles' mean spacing.
     """
-    from mpm.render import particle_spacing, render
+    return sim2real_indexed(scene_state, camera, radius_m, generator, labels)[0]
+
+
+def sim2real_indexed(scene_state, camera, radius_m: float | None = None, generator=None,
+                     labels: tuple[str, ...] = ()) -> tuple[Observation, np.ndarray]:
+    """:func:`sim2real`, plus the (H, W) int64 index of the particle each pixel shows (-1 where
+    the plate or nothing is seen), in the order of the scene's particles. A generator repaints
+    colours only, so the index holds for its image too."""
+    from mpm.render import particle_spacing, render_indexed
     from skills.geometry import matrix_from_quat
 
     scene = _as_scene(scene_state)
-    rgb, depth = render(scene, camera, radius_m=radius_m)
+    rgb, depth, index = render_indexed(scene, camera, radius_m=radius_m)
     spacing = particle_spacing(scene)
     if generator is not None:
         rgb = generator(rgb, depth, labels)
@@ -119,7 +127,7 @@ def sim2real(scene_state, camera, radius_m: float | None = None, generator=None,
     T[:3, :3] = matrix_from_quat(np.asarray(camera.quat, dtype=float))
     origin = np.asarray(scene.plate.center_m, dtype=float) if getattr(scene, "plate", None) is not None else np.zeros(3)
     T[:3, 3] = np.asarray(camera.position_m, dtype=float) - origin
-    return Observation(rgb, depth, K, T, spacing)
+    return Observation(rgb, depth, K, T, spacing), index
 
 
 #: Side of the painted patch that rendered prototypes are drawn from, px; the features are read

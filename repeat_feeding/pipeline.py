@@ -276,7 +276,8 @@ class Reobservation:
         return self.failure is None
 
 
-def reobserve(observation, food_class: str, near_xy: np.ndarray, plate: Plate, predictor) -> Reobservation:
+def reobserve(observation, food_class: str, near_xy: np.ndarray, plate: Plate, predictor, *,
+              instances: list | None = None, is_item: np.ndarray | None = None) -> Reobservation:
     """Find an item again in a new observation (a rendered outcome, or the camera after the
     robot acted) and predict its success.
 
@@ -289,6 +290,11 @@ def reobserve(observation, food_class: str, near_xy: np.ndarray, plate: Plate, p
             simulated particles: instances within MATCH_RADIUS_M of their centroid, or within
             :data:`ON_ITEM_RADIUS_M` of any of them, count.
         plate: the plate; predictor: as for :func:`run_plate`.
+        instances: the observation's food instances; None -> ``perception.segment`` of it (a
+            simulated outcome passes those of its item map,
+            :func:`perception.outcome.outcome_instances`).
+        is_item: (len(instances),) bool, which instances are the item; None -> those of
+            ``food_class`` near ``near_xy`` (above).
     Returns:
         :class:`Reobservation`: the best-predicted matching FoodItem and its (3,) success, or
         why none was found.
@@ -297,7 +303,9 @@ def reobserve(observation, food_class: str, near_xy: np.ndarray, plate: Plate, p
     from perception.real2sim import real2sim
     from perception.spanet_soft import crop_item
 
-    inst = perception.segment(observation)
+    inst = perception.segment(observation) if instances is None else list(instances)
+    if is_item is not None and len(is_item) != len(inst):
+        raise ValueError(f"is_item has {len(is_item)} entries for {len(inst)} instances")
     if not inst:
         return Reobservation.lost(ReobserveFailure.NO_FOOD, "no food found in the outcome")
     content = real2sim(observation, inst, plate=plate, make_particles=False)
@@ -311,7 +319,10 @@ def reobserve(observation, food_class: str, near_xy: np.ndarray, plate: Plate, p
             return True
         return len(pts) > 1 and float(np.min(np.linalg.norm(pts - it.xy, axis=1))) < ON_ITEM_RADIUS_M
 
-    near = [k for k, it in enumerate(content.food_items) if matches(it)]
+    if is_item is None:
+        near = [k for k, it in enumerate(content.food_items) if matches(it)]
+    else:
+        near = [k for k in range(len(inst)) if is_item[k]]
     if not near:
         return Reobservation.lost(ReobserveFailure.ITEM_NOT_FOUND, "the item was not found again in the outcome")
     its = [content.food_items[k] for k in near]
@@ -324,6 +335,7 @@ def reobserve(observation, food_class: str, near_xy: np.ndarray, plate: Plate, p
 def _simulate_item(observation, content, index: int, actions, plate: Plate, config: LoopConfig, predictor,
                    res: ItemResult, timer: _Timer, say) -> list[Candidate]:
     import perception
+    from perception.outcome import outcome_instances
     from perception.sim2real import sim2real_camera
 
     item = content.items[index].item
@@ -344,9 +356,13 @@ def _simulate_item(observation, content, index: int, actions, plate: Plate, conf
         if o.positions_m is None or o.rgb is None or o.depth is None:
             return Reobservation.lost(ReobserveFailure.NOT_SIMULATED, "the simulation returned no particles or render")
         target = o.positions_m[o.item_slices[index]][:, :2]
-        return reobserve(perception.Observation(o.rgb, o.depth, observation.K, observation.camera_pose,
-                                                o.particle_spacing_m),
-                         item.food_class, target, plate, predictor)
+        seen_obs = perception.Observation(o.rgb, o.depth, observation.K, observation.camera_pose, o.particle_spacing_m)
+        if o.item_map is None:
+            return reobserve(seen_obs, item.food_class, target, plate, predictor)
+        xy = seen_obs.points_plate()[..., :2]
+        on_plate = np.hypot(xy[..., 0], xy[..., 1]) <= plate.radius_m  # food flung off the plate is no item
+        inst, owner = outcome_instances(o.item_map, [s.item.food_class for s in sim_items], on_plate)
+        return reobserve(seen_obs, item.food_class, target, plate, predictor, instances=inst, is_item=owner == index)
 
     # OpenCV and numpy release the GIL: the outcomes are re-segmented side by side.
     with ThreadPoolExecutor(max_workers=max(1, min(len(outcomes), os.cpu_count() or 1))) as pool:

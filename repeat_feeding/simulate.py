@@ -58,6 +58,8 @@ class SimOutcome:
         error: why there is no outcome (the candidate is dropped), else None.
         particle_spacing_m: the spacing of the particles the render was drawn from, m (for
             ``perception.Observation.particle_spacing_m``).
+        item_map: (H, W) int16, which item (index into item_slices) each pixel of the render
+            shows, -1 for none; None when the render came without one.
     """
 
     action: str
@@ -70,6 +72,7 @@ class SimOutcome:
     sim_time_s: float = 0.0
     error: str | None = None
     particle_spacing_m: float | None = None
+    item_map: np.ndarray | None = None
 
 
 def contact_window(plan: SkillPlan) -> tuple[float, float]:
@@ -278,11 +281,20 @@ def _slices(items: list[SimItem]) -> tuple[slice, ...]:
 def render_items(positions_m: np.ndarray, items: list[SimItem], camera, plate: Plate):
     """The Sim2Real observation of every item's particles on the plate (bystanders included),
     in the camera's plate frame; its ``particle_spacing_m`` is the particles' mean spacing."""
-    from perception.sim2real import SceneState, sim2real
+    return render_outcome(positions_m, items, camera, plate)[0]
+
+
+def render_outcome(positions_m: np.ndarray, items: list[SimItem], camera, plate: Plate):
+    """:func:`render_items`, plus the (H, W) int16 item map: the index (into ``items``) of the
+    item whose particle each pixel shows, -1 where the plate or nothing is seen."""
+    from perception.sim2real import SceneState, sim2real_indexed
 
     col = np.concatenate([s.colors for s in items])
     spacing = np.concatenate([np.full(len(s.positions_m), np.cbrt(_particle_volume(s))) for s in items])
-    return sim2real(SceneState(positions_m, col, float(np.mean(spacing)) ** 3, plate), camera)
+    obs, index = sim2real_indexed(SceneState(positions_m, col, float(np.mean(spacing)) ** 3, plate), camera)
+    owner = np.repeat(np.arange(len(items), dtype=np.int16), [len(s.positions_m) for s in items])
+    item_map = np.where(index >= 0, owner[np.maximum(index, 0)], -1).astype(np.int16)
+    return obs, item_map
 
 
 def _particle_volume(s: SimItem) -> float:
@@ -293,8 +305,9 @@ def _particle_volume(s: SimItem) -> float:
 
 def _unchanged(items, action, camera, plate) -> SimOutcome:
     pos = np.concatenate([s.positions_m for s in items])
-    o = render_items(pos, items, camera, plate)
-    return SimOutcome(action, pos, _slices(items), o.rgb, o.depth, particle_spacing_m=o.particle_spacing_m)
+    o, item_map = render_outcome(pos, items, camera, plate)
+    return SimOutcome(action, pos, _slices(items), o.rgb, o.depth, particle_spacing_m=o.particle_spacing_m,
+                      item_map=item_map)
 
 
 def _simulate_batch(items, sel, plate, windowed, camera, quality, arch, seed) -> list[SimOutcome]:
@@ -348,10 +361,10 @@ def _simulate_batch(items, sel, plate, windowed, camera, quality, arch, seed) ->
         for j, b in zip(sel, bodies, strict=True):
             per_item[j] = moved[b.slice]
         pos = np.concatenate(per_item)
-        o = render_items(pos, items, camera, plate)
+        o, item_map = render_outcome(pos, items, camera, plate)
         w = scene.wrench(copy=k)
         fmag = np.linalg.norm(np.asarray(w.force_n), axis=1) if len(w.t_s) else np.zeros(1)
         stops = tuple(e.phase for e in w.events if e.kind == "end_force")
         out.append(SimOutcome(a, pos, _slices(items), o.rgb, o.depth, stops, float(np.max(fmag)), spent[k],
-                              particle_spacing_m=o.particle_spacing_m))
+                              particle_spacing_m=o.particle_spacing_m, item_map=item_map))
     return out

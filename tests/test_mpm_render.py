@@ -42,3 +42,25 @@ def test_side_view_sees_the_nearest_face_and_colours_follow_particles():
     rgb, depth = s.render(cam)
     assert depth[24, 24] == pytest.approx(0.2 - 0.01, abs=0.004)
     assert tuple(rgb[24, 24]) == (0, 255, 0)  # the near (+x) half hides the far one
+
+
+def test_the_index_buffer_names_the_particle_each_pixel_shows():
+    from mpm.render import render_indexed
+
+    s, b = _scene()
+    x = s.positions(b)
+    cols = np.tile([0.0, 0.0, 1.0], (s.n_particles, 1))
+    cols[x[:, 0] > 0] = (0.0, 1.0, 0.0)
+    s.set_colors(cols, b)
+    cam = mpm.Camera.look_at(eye=(0.2, 0, 0.01), target=(0, 0, 0.01), up=(0, 0, 1), width=48, height=48, fov_deg=30)
+    rgb, depth, index = render_indexed(s, cam)
+    assert index.shape == depth.shape and index.dtype == np.int64
+    seen = index >= 0
+    assert seen.any()
+    # every pixel that shows a particle has its colour, and that particle is the nearest there
+    assert (rgb[seen] == (np.clip(cols[index[seen]], 0, 1) * 255 + 0.5).astype(np.uint8)).all()
+    assert (x[index[seen], 0] > 0).mean() > 0.95  # the near (+x) half hides the far one
+    u, v, z = cam.project(x[index[seen]])
+    assert np.allclose(z, depth[seen], atol=1e-6)
+    plate_px = ~seen & (depth > 0)
+    assert plate_px.any() and (index[plate_px] == -1).all()

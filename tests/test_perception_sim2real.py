@@ -100,3 +100,60 @@ def test_a_small_item_beside_a_large_one_is_found_again_in_its_render():
     best = max(again, key=lambda it: it.volume_m3)
     assert best.volume_m3 > 0.6 * before.volume_m3
     assert (best.bite_sized, best.environment) == (before.bite_sized, before.environment)
+
+
+def _fast_items(name):
+    from perception import synthetic
+    from repeat_feeding.simulate import QUALITY, Quality, SimItem
+
+    obs, gt = synthetic.load_plate(name)
+    q = QUALITY[Quality.FAST]
+    content = real2sim(obs, perception.segment(obs), plate=gt.plate, dx_m=q.dx_m, particles_per_cell=q.particles_per_cell)
+    return obs, gt, [SimItem.from_content(c) for c in content.items]
+
+
+def test_a_simulated_outcome_is_segmented_by_the_item_each_pixel_shows():
+    # A 3-5 cm^3 corner of a jello block, moved 2 cm off it: at fast quality it is ~30 splats.
+    # The outcome's instances come from which item's particles each pixel shows, so the piece
+    # is an item of jello (whatever its few splats' colours average to), bite-sized, and the
+    # rest of the block is another; particles flung off the plate make no instance.
+    from perception.outcome import outcome_instances
+    from repeat_feeding.simulate import render_outcome
+
+    obs, gt, items = _fast_items("plate_10")
+    k = next(i for i, s in enumerate(items) if s.item.food_class == "jello")
+    x = items[k].positions_m.copy()
+    others = np.concatenate([s.positions_m[:, :2] for i, s in enumerate(items) if i != k])
+
+    def cut_towards(a):  # the 3 % of the block furthest along a, moved 2 cm further
+        d = np.array([np.cos(a), np.sin(a)])
+        along = (x[:, :2] - x[:, :2].mean(0)) @ d
+        piece = along > np.quantile(along, 0.97)
+        to = x[piece, :2] + 0.02 * d
+        room = min(gt.plate.radius_m - np.hypot(to[:, 0], to[:, 1]).max(),
+                   np.min(np.linalg.norm(others[:, None] - to[None], axis=2)))
+        return room, piece, d
+
+    room, piece, d = max((cut_towards(a) for a in np.linspace(0, 2 * np.pi, 24, endpoint=False)), key=lambda t: t[0])
+    assert room > 0.008  # the piece lands on free plate
+    x[piece, :2] += 0.02 * d
+    flung = np.array([[0.2, 0.0, 0.01]] * 5)  # beyond the rim
+    moved = [s.positions_m for s in items]
+    moved[k] = np.concatenate([x, flung])
+    cols = [s.colors if i != k else np.concatenate([s.colors, s.colors[:5]]) for i, s in enumerate(items)]
+    items = [s if i != k else type(s)(s.item, moved[k], cols[k], s.preset, s.particle_volume_m3) for i, s in enumerate(items)]
+    sim, item_map = render_outcome(np.concatenate(moved), items, sim2real_camera(obs), gt.plate)
+    assert item_map.shape == sim.depth.shape and set(np.unique(item_map)) == {-1, *range(len(items))}
+    xy = sim.points_plate()[..., :2]
+    inst, owner = outcome_instances(item_map, [s.item.food_class for s in items], np.hypot(xy[..., 0], xy[..., 1]) <= gt.plate.radius_m)
+    assert all(i.label == items[o].item.food_class for i, o in zip(inst, owner, strict=True))
+    mine = [i for i, o in zip(inst, owner, strict=True) if o == k]
+    assert len(mine) == 2 and all(i.label == "jello" and i.source == "sim_item_map" for i in mine)
+    seen = real2sim(sim, mine, plate=gt.plate, make_particles=False).food_items
+    rest, bit = sorted(seen, key=lambda it: -it.volume_m3)
+    assert bit.bite_sized and not rest.bite_sized
+    true_piece = piece.sum() * items[k].particle_volume_m3
+    assert 0.5 * true_piece < bit.volume_m3 < 3.0 * true_piece
+    assert np.linalg.norm(bit.xy - x[piece, :2].mean(0)) < 0.006
+    # without the plate mask the flung particles are an instance of their own, off the plate
+    assert len([o for o in outcome_instances(item_map, [s.item.food_class for s in items])[1] if o == k]) >= 2

@@ -41,25 +41,25 @@ def test_direct_acquisition_wins_and_no_simulation_runs(small_plate, monkeypatch
     assert set(d["timings_s"]) >= {"segment", "predict", "validate"}
 
 
-def test_candidate_outcomes_are_resegmented_and_repredicted(monkeypatch):
+@pytest.mark.parametrize("with_item_map", [False, True], ids=["by_colour", "by_item_map"])
+def test_candidate_outcomes_are_resegmented_and_repredicted(monkeypatch, with_item_map):
     """Stub physics: every candidate leaves the plate as it was observed. The loop must find the
     item again in each rendered outcome, re-predict it, and (nothing improving) acquire directly."""
     obs, truth = perception.synthetic.load_plate("plate_02")
-    from perception.sim2real import SceneState, sim2real
+    from repeat_feeding.simulate import render_outcome
 
     calls = []
 
     def fake_simulate(items, plate, plans, camera, quality, arch, seed):
         calls.append(sorted(plans))
         pos = np.concatenate([s.positions_m for s in items])
-        col = np.concatenate([s.colors for s in items])
         slices, k = [], 0
         for s in items:
             slices.append(slice(k, k + len(s.positions_m)))
             k += len(s.positions_m)
-        state = SceneState(pos, col, float(items[0].particle_volume_m3), plate)
-        o = sim2real(state, camera)
-        return [SimOutcome(a, pos, tuple(slices), o.rgb, o.depth, sim_time_s=0.1) for a in plans]
+        o, item_map = render_outcome(pos, items, camera, plate)
+        return [SimOutcome(a, pos, tuple(slices), o.rgb, o.depth, sim_time_s=0.1, particle_spacing_m=o.particle_spacing_m,
+                           item_map=item_map if with_item_map else None) for a in plans]
 
     monkeypatch.setattr(pipeline, "simulate_candidates", fake_simulate)
     res = run_plate(obs, LoopConfig(threshold=0.999, arch="cpu", candidates=("push_pos_x", "cut")))
@@ -91,11 +91,13 @@ def test_bad_config_values_are_named():
         LoopConfig(candidates=("juggle",))
 
 
-def test_a_neighbour_moved_onto_the_target_is_not_taken_for_it(monkeypatch):
+@pytest.mark.parametrize("with_item_map", [False, True], ids=["by_colour", "by_item_map"])
+def test_a_neighbour_moved_onto_the_target_is_not_taken_for_it(monkeypatch, with_item_map):
     """Stub physics: the candidate removes the target and leaves a neighbour of another food
-    where the target was. Whatever that neighbour predicts, it is not the target."""
+    where the target was. Whatever that neighbour predicts, it is not the target: neither when
+    the outcome is segmented by colour nor by the item each pixel shows."""
     obs, truth = perception.synthetic.load_plate("plate_02")
-    from perception.sim2real import SceneState, sim2real
+    from perception.sim2real import SceneState, sim2real_indexed
 
     def fake_simulate(items, plate, plans, camera, quality, arch, seed):
         target = next(iter(plans.values())).food["centroid_m"]
@@ -108,11 +110,13 @@ def test_a_neighbour_moved_onto_the_target_is_not_taken_for_it(monkeypatch):
         col = np.concatenate([s.colors[: len(m)] for s, m in zip(items, moved, strict=True)])
         ends = np.cumsum([0] + [len(m) for m in moved])
         slices = tuple(slice(int(a), int(b)) for a, b in zip(ends[:-1], ends[1:], strict=True))
-        o = sim2real(SceneState(pos, col, float(items[0].particle_volume_m3), plate), camera)
+        o, index = sim2real_indexed(SceneState(pos, col, float(items[0].particle_volume_m3), plate), camera)
+        owner = np.repeat(np.arange(len(moved), dtype=np.int16), [len(m) for m in moved])
+        item_map = np.where(index >= 0, owner[np.maximum(index, 0)], -1).astype(np.int16) if with_item_map else None
         # the target's slice is empty: point the loop at where it was through a one-particle stand-in
         pos = np.concatenate([pos, np.array([[target[0], target[1], 0.0]])])
         slices = tuple(slice(len(pos) - 1, len(pos)) if i == k else s for i, s in enumerate(slices))
-        return [SimOutcome(a, pos, slices, o.rgb, o.depth, sim_time_s=0.1) for a in plans]
+        return [SimOutcome(a, pos, slices, o.rgb, o.depth, sim_time_s=0.1, item_map=item_map) for a in plans]
 
     monkeypatch.setattr(pipeline, "simulate_candidates", fake_simulate)
     res = run_plate(obs, LoopConfig(threshold=0.999, arch="cpu", candidates=("push_pos_x",)))
