@@ -33,6 +33,7 @@ from .observation import (
     D435_K,
     CameraFile,
     Observation,
+    PoseSource,
     depth_from_millimetres,
     intrinsics_matrix,
     load_camera_file,
@@ -46,6 +47,7 @@ from .observation import (
 
 # The functions take the names of their modules (the contract: perception.real2sim(...),
 # perception.segment(...)); reach module contents with `from perception.real2sim import ...`.
+from .plate_frame import PlateFrame, estimate_plate_frame
 from .real2sim import ItemContent, QualityFlags, Real2SimConfig, SceneContent, real2sim
 from .segment import Instance, PlateEstimate, SegmentConfig, detect_plate, segment
 from .sim2real import SceneState, sim2real, sim2real_camera
@@ -70,6 +72,7 @@ __all__ = [
     "D435_K", "DepthUnitError", "Instance", "InstanceError", "ItemContent",
     "Observation", "ObservationError", "PerceptionError", "PlateEstimate", "PlateNotFoundError",
     "QualityFlags", "Real2SimConfig", "Real2SimError", "SceneContent", "SceneState", "sim2real_camera", "SegmentConfig", "SyntheticPlateError", "classifiers",
+    "PlateFrame", "PoseSource", "estimate_plate_frame",
     "depth_from_millimetres", "detect_plate", "footprint", "intrinsics_matrix", "load_depth",
     "load_intrinsics", "load_observation", "load_rgb", "look_at_pose", "palette", "real2sim",
     "save_depth_png", "segment", "sim2real", "spanet_soft", "synthetic",

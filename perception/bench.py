@@ -4,6 +4,7 @@
     python -m perception.bench --json     # one JSON object
     python -m perception.bench --plates plate_01 plate_11 --no-particles
     python -m perception.bench --held-out 10   # 10 fresh plates per level, never tuned on
+    python -m perception.bench --real tests/data/real_plates   # real frames (perception.bench_real)
 
 For each plate: segment (classical), match instances to ground truth (greedy by IoU, one to
 one), Real2Sim (food items; meshes and particles unless --no-particles), then per level:
@@ -135,8 +136,23 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-particles", action="store_true", help="skip meshing and particle sampling")
     ap.add_argument("--held-out", type=int, default=0, metavar="N",
                     help="instead of the fixed plates, N fresh plates per level (seeds 2000 .. 2000+N-1)")
+    ap.add_argument("--real", metavar="DIR",
+                    help="instead, score real RGB-D frames with hand-drawn annotations (the layout of "
+                         "tests/data/real_plates: annotations.json, <name>_rgb.jpg, <name>_depth.png, camera.json): "
+                         "item recall, spurious instances on and off the plate and on the fork, plate centre error")
+    ap.add_argument("--camera", metavar="FILE", help="with --real: the intrinsics file (default DIR/camera.json)")
+    ap.add_argument("--pictures", metavar="DIR", help="with --real: write an overlay picture per frame here")
     args = ap.parse_args(argv)
     import contextlib
+
+    if args.real:
+        from .bench_real import AnnotationError, run
+        from .errors import PerceptionError
+
+        try:
+            return run(args.real, args.camera, args.json, args.pictures)
+        except (AnnotationError, PerceptionError) as e:
+            ap.error(str(e))
 
     from .synthetic import make_plate
 

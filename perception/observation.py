@@ -14,12 +14,14 @@ from __future__ import annotations
 import json
 import math
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from enum import Enum
 from pathlib import Path
 
 import numpy as np
 
-from .errors import CameraFileError, DepthUnitError, ObservationError
+from .errors import CameraFileError, DepthUnitError, ObservationError, PlateNotFoundError
+from .plate_frame import PlateFrame, plate_frame_from_depth
 
 #: Valid depth of a RealSense D435 as FLAIR filters it: 50-1000 mm (reference/flair_skills.md).
 D435_MIN_DEPTH_M = 0.05
@@ -51,6 +53,15 @@ def _is_rigid(T: np.ndarray) -> bool:
                 and np.linalg.det(R) > 0)
 
 
+class PoseSource(Enum):
+    """Where an Observation's camera_pose came from."""
+
+    #: passed in (a camera file's camera_pose, a robot's kinematics, a simulator)
+    GIVEN = "given"
+    #: estimated from the depth (:func:`perception.estimate_plate_frame`)
+    ESTIMATED = "estimated_from_depth"
+
+
 @dataclass(frozen=True, eq=False)
 class Observation:
     """One RGB-D frame.
@@ -59,21 +70,31 @@ class Observation:
         rgb: (H, W, 3) uint8, RGB order.
         depth: (H, W) float32, metres along the optical axis; 0 where invalid (NaN -> 0).
         K: (3, 3) float64 pinhole intrinsics [[fx, 0, cx], [0, fy, cy], [0, 0, 1]], px.
-        camera_pose: (4, 4) float64 T_plate_camera (camera frame -> plate frame), m.
+        camera_pose: (4, 4) float64 T_plate_camera (camera frame -> plate frame), m. None (a
+            wrist camera: the plate is wherever it stands) estimates it from the depth with
+            :func:`perception.estimate_plate_frame`; ``pose_source`` then says so and
+            ``plate_frame`` holds the estimate with its confidence.
         particle_spacing_m: None for a camera frame; for a Sim2Real render, the spacing of the
             particles it was drawn from, m (a render holds no texture finer than its splats, so
             :func:`perception.segment` compares it with food prototypes drawn the same way).
+        pose_source: :class:`PoseSource` (set by the constructor).
+        plate_frame: the :class:`perception.plate_frame.PlateFrame` estimate, or None when the
+            pose was given (set by the constructor).
 
     Raises:
         ObservationError: wrong shapes or dtypes, bad intrinsics or pose.
         DepthUnitError: an integer depth map, or float values that are obviously millimetres.
+        PlateNotFoundError: camera_pose is None and no plate was found in the depth.
     """
 
     rgb: np.ndarray
     depth: np.ndarray
     K: np.ndarray
-    camera_pose: np.ndarray
+    # None is replaced by the estimate in __post_init__: after construction it is always an array
+    camera_pose: np.ndarray | None = None
     particle_spacing_m: float | None = None
+    pose_source: PoseSource = field(init=False, default=PoseSource.GIVEN)
+    plate_frame: PlateFrame | None = field(init=False, default=None)
 
     def __post_init__(self) -> None:
         rgb = np.asarray(self.rgb)
@@ -101,7 +122,13 @@ class Observation:
             raise ObservationError(f"K must be (3, 3), got {K.shape}")
         if not _is_pinhole(K):
             raise ObservationError(f"K must be {_K_FORM}, got {K.tolist()}")
-        T = np.asarray(self.camera_pose, dtype=np.float64)
+        if self.camera_pose is None:
+            est = plate_frame_from_depth(depth, K)
+            object.__setattr__(self, "pose_source", PoseSource.ESTIMATED)
+            object.__setattr__(self, "plate_frame", est)
+            T = np.asarray(est, dtype=np.float64)
+        else:
+            T = np.asarray(self.camera_pose, dtype=np.float64)
         if T.shape != (4, 4):
             raise ObservationError(f"camera_pose must be a (4, 4) transform T_plate_camera, got {T.shape}")
         if not _is_rigid(T):
@@ -147,9 +174,16 @@ class Observation:
         return self.depth > 0
 
     @property
+    def T_plate_camera(self) -> np.ndarray:
+        """(4, 4) camera_pose, typed as never None (the constructor estimates a missing one)."""
+        T = self.camera_pose
+        assert T is not None
+        return T
+
+    @property
     def camera_position_m(self) -> np.ndarray:
         """(3,) optical centre in the plate frame, m."""
-        return self.camera_pose[:3, 3].copy()
+        return self.T_plate_camera[:3, 3].copy()
 
     # -- geometry --------------------------------------------------------------------------
     def rays_camera(self) -> np.ndarray:
@@ -166,15 +200,19 @@ class Observation:
     def points_plate(self, depth: np.ndarray | None = None) -> np.ndarray:
         """(H, W, 3) plate-frame points of every pixel, m (invalid pixels: meaningless)."""
         p = self.points_camera(depth)
-        return p @ self.camera_pose[:3, :3].T + self.camera_pose[:3, 3]
+        T = self.T_plate_camera
+        return p @ T[:3, :3].T + T[:3, 3]
 
     def rays_plate(self) -> np.ndarray:
         """(H, W, 3) plate-frame ray directions (unit optical-axis component)."""
-        return self.rays_camera() @ self.camera_pose[:3, :3].T
+        return self.rays_camera() @ self.T_plate_camera[:3, :3].T
 
     def with_depth(self, depth: np.ndarray) -> Observation:
-        """The same frame with another depth map (m)."""
-        return Observation(self.rgb, depth, self.K, self.camera_pose, self.particle_spacing_m)
+        """The same frame with another depth map (m), in the same plate frame."""
+        o = Observation(self.rgb, depth, self.K, self.camera_pose, self.particle_spacing_m)
+        object.__setattr__(o, "pose_source", self.pose_source)
+        object.__setattr__(o, "plate_frame", self.plate_frame)
+        return o
 
 
 def check_depth_metres(depth_m: np.ndarray) -> None:
@@ -488,20 +526,25 @@ def load_observation(rgb_path: str | Path, depth_path: str | Path, camera_path: 
     Args:
         rgb_path, depth_path: as :func:`load_rgb` and :func:`load_depth`.
         camera_path: the camera file (:func:`load_camera_file`).
-        camera_pose: (4, 4) T_plate_camera, m; None takes the camera file's ``camera_pose``,
-            which the file must then have.
+        camera_pose: (4, 4) T_plate_camera, m; None takes the camera file's ``camera_pose``, and
+            when the file has none either, the plate frame is estimated from the depth
+            (``Observation.pose_source`` says which).
 
     Raises:
         CameraFileError: as :func:`load_camera_file`.
         ObservationError: as the loaders, or when the image size disagrees with the intrinsics.
+        PlateNotFoundError: no pose given anywhere and no plate found in the depth.
     """
-    cam = load_camera_file(camera_path, require_pose=camera_pose is None)
+    cam = load_camera_file(camera_path)
     rgb, depth = load_rgb(rgb_path), load_depth(depth_path)
     if cam.size is not None and cam.size != (rgb.shape[1], rgb.shape[0]):
         raise ObservationError(f"image is {rgb.shape[1]}x{rgb.shape[0]} but the intrinsics are for {cam.size[0]}x{cam.size[1]}")
     pose = cam.camera_pose if camera_pose is None else camera_pose
-    assert pose is not None  # require_pose: load_camera_file raised if the file has none
-    return Observation(rgb, depth, cam.K, pose)
+    try:
+        return Observation(rgb, depth, cam.K, pose)
+    except PlateNotFoundError as e:
+        raise PlateNotFoundError(f"{depth_path}: {e}; {camera_path} has no camera_pose to fall back on "
+                                 "(add the 4 x 4 T_plate_camera as camera_pose)") from None
 
 
 def look_at_pose(eye_m, target_m, up=(1.0, 0.0, 0.0)) -> np.ndarray:

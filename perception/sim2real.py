@@ -50,7 +50,7 @@ def sim2real_camera(observation: Observation, plate_center_m=(0.0, 0.0, 0.0)):
     """The ``mpm.Camera`` of a real observation, in a scene whose plate frame is at plate_center_m."""
     import mpm
 
-    T = observation.camera_pose
+    T = observation.T_plate_camera
     x, y, z = (float(v) for v in T[:3, 3] + np.asarray(plate_center_m, dtype=float))
     return mpm.Camera(observation.width, observation.height, observation.fx, observation.fy, observation.cx,
                       observation.cy, (x, y, z), _camera_quat(T[:3, :3]))

@@ -94,6 +94,7 @@ class PlateResult:
     items: list[ItemResult]
     timings_s: dict[str, float]
     messages: list[str] = field(default_factory=list)
+    camera: dict = field(default_factory=dict)  # which camera pose was used, and where it came from
 
     def to_dict(self) -> dict:
         out_items = []
@@ -128,8 +129,20 @@ class PlateResult:
             })
         return {"schema_version": PLAN_SCHEMA_VERSION, "type": "REPeatPlan", "robot": self.config.robot,
                 "predictor": self.predictor, "threshold": self.config.threshold, "quality": self.config.quality,
-                "arch": self.config.arch, "plate": self.plate.to_dict(), "items": out_items,
+                "arch": self.config.arch, "plate": self.plate.to_dict(), "camera": self.camera, "items": out_items,
                 "timings_s": self.timings_s, "messages": self.messages}
+
+
+def camera_record(observation) -> dict:
+    """What plan.json says of the camera pose: the 4 x 4 T_plate_camera used, its source
+    (``perception.PoseSource``) and, when it was estimated from the depth, how."""
+    rec: dict = {"camera_pose": np.asarray(observation.camera_pose).round(6).tolist(),
+                 "pose_source": observation.pose_source.value}
+    est = observation.plate_frame
+    if est is not None:
+        rec.update(confidence=round(float(est.confidence), 3), method=est.method.value,
+                   plate_outline_radius_m=round(float(est.radius_m), 4))
+    return rec
 
 
 def plan_key(skill: str, after: str | None) -> str:
@@ -185,7 +198,8 @@ def run_plate(observation, config: LoopConfig, plate: Plate | None = None,
     instances = perception.segment(observation)
     timer.add("segment", time.perf_counter() - t)
     if not instances:
-        return PlateResult(config, "none (no food found)", plate, [], timer.t, ["no food found on the plate"])
+        return PlateResult(config, "none (no food found)", plate, [], timer.t, ["no food found on the plate"],
+                           camera_record(observation))
 
     t = time.perf_counter()
     content = real2sim(observation, instances, plate=plate, make_particles=False)
@@ -230,7 +244,7 @@ def run_plate(observation, config: LoopConfig, plate: Plate | None = None,
 
         res.decision = decide(direct[i], simulate, validate_skill, config.threshold, config.candidates)
         results.append(res)
-    return PlateResult(config, predictor.description, plate, results, timer.t)
+    return PlateResult(config, predictor.description, plate, results, timer.t, camera=camera_record(observation))
 
 
 class ReobserveFailure(enum.StrEnum):

@@ -34,7 +34,7 @@ def summary_text(result: PlateResult) -> str:
 
 def _project(obs, pts_plate: np.ndarray) -> np.ndarray:
     """Plate-frame points (N, 3) -> pixels (N, 2) of the observation's camera."""
-    T = obs.camera_pose
+    T = obs.T_plate_camera
     pc = (pts_plate - T[:3, 3]) @ T[:3, :3]
     z = np.maximum(pc[:, 2], 1e-6)
     return np.column_stack([obs.K[0, 0] * pc[:, 0] / z + obs.K[0, 2], obs.K[1, 1] * pc[:, 1] / z + obs.K[1, 2]])

@@ -14,7 +14,6 @@ POSE = perception.look_at_pose((0.0, 0.0, 0.4), (0.0, 0.0, 0.0))
 
 # (what the file holds, the key the error must name, text of the error)
 BAD = {
-    "no_pose": (dict(INTRINSICS), "camera_pose", "missing camera_pose"),
     "pose_3x3": (dict(INTRINSICS, camera_pose=np.eye(3).tolist()), "camera_pose", "camera_pose has 3 rows of 3, not 4 x 4"),
     "bad_fx": (dict(INTRINSICS, fx="wide", camera_pose=POSE.tolist()), "fx", "fx = 'wide'"),
 }
@@ -60,6 +59,9 @@ def test_the_pose_is_optional_unless_required(tmp_path):
     (tmp_path / "k.json").write_text(json.dumps(INTRINSICS))
     cam = perception.load_camera_file(tmp_path / "k.json")
     assert cam.camera_pose is None and cam.size is None and cam.K[0, 0] == 600.0
+    with pytest.raises(CameraFileError, match="missing camera_pose") as e:
+        perception.load_camera_file(tmp_path / "k.json", require_pose=True)
+    assert e.value.key == "camera_pose" and "; allowed: " in str(e.value)
     robot = perception.load_camera_file("robots/configs/kinova_gen3_7dof.toml")  # a [camera] table, no pose
     assert robot.camera_pose is None and robot.size == (640, 480) and np.allclose(robot.K, perception.D435_K)
 

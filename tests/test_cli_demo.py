@@ -1,5 +1,6 @@
 """`repeat-feeding demo` and `plan`: files written, atomic plan.json, clear errors."""
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -69,7 +70,8 @@ def test_plan_on_files(tmp_path):
     assert json.loads((out / "plan.json").read_text())["robot"] == "franka_panda"
 
 
-def test_plan_missing_pose_and_files_exit_2(tmp_path, capsys):
+def test_plan_without_a_pose_and_without_a_plate_in_view_exit_2(tmp_path, capsys):
+    # a flat depth map: a table (or a wall) and nothing on it; the camera file has no camera_pose
     (tmp_path / "cam.json").write_text(json.dumps({"fx": 600, "fy": 600, "cx": 320, "cy": 240}))
     np.save(tmp_path / "d.npy", np.full((480, 640), 0.4, np.float32))
     import cv2
@@ -77,8 +79,21 @@ def test_plan_missing_pose_and_files_exit_2(tmp_path, capsys):
     cv2.imwrite(str(tmp_path / "c.png"), np.zeros((480, 640, 3), np.uint8))
     assert main(["plan", "--rgb", str(tmp_path / "c.png"), "--depth", str(tmp_path / "d.npy"),
                  "--camera", str(tmp_path / "cam.json"), "--out", str(tmp_path / "o")]) == 2
-    assert "camera_pose" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "no plate in view" in err and "d.npy" in err and "camera_pose" in err
     assert main(["plan", "--rgb", "nope.png", "--depth", "d", "--camera", "c", "--out", str(tmp_path)]) == 2
+
+
+def test_plan_on_a_real_wrist_camera_frame_with_intrinsics_only(tmp_path, capsys):
+    real = Path(__file__).parent / "data" / "real_plates"
+    out = tmp_path / "o"
+    rc = main(["plan", "--rgb", str(real / "teleoped_above_plate_5_rgb.jpg"), "--depth", str(real / "teleoped_above_plate_5_depth.png"),
+               "--camera", str(real / "camera.json"), "--threshold", "0.01", "--out", str(out)])
+    assert rc == 0
+    assert "plate frame estimated from the depth" in capsys.readouterr().err
+    cam = json.loads((out / "plan.json").read_text())["camera"]
+    assert cam["pose_source"] == "estimated_from_depth" and cam["method"] == "outline_on_table"
+    assert cam["confidence"] > 0.5 and np.array(cam["camera_pose"]).shape == (4, 4)
 
 
 def test_ctrl_c_during_the_simulation_leaves_no_plan(tmp_path):

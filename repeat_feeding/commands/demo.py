@@ -40,7 +40,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("plan", help="the REPeat loop on your own RGB-D observation",
                        description="Run REPeat on an RGB image, a depth image (16-bit PNG in mm or .npy in m) "
                                    "and a camera file (JSON/TOML with fx, fy, cx, cy[, width, height] or K, and "
-                                   "camera_pose: the 4x4 camera-to-plate transform, m).")
+                                   "optionally camera_pose: the 4x4 camera-to-plate transform, m; without it the "
+                                   "plate frame is estimated from the depth, and plan.json's \"camera\" says so).")
     p.add_argument("--rgb", required=True)
     p.add_argument("--depth", required=True)
     p.add_argument("--camera", required=True)
@@ -72,6 +73,10 @@ def _run(obs, args) -> int:
         if not mpm.runtime.cuda_available():
             raise UsageError("--arch gpu: no usable CUDA GPU on this machine (use --arch auto or --arch cpu)")
     say = (lambda m: None) if args.quiet else (lambda m: print(f"[repeat] {m}", file=sys.stderr, flush=True))
+    if obs.plate_frame is not None:
+        est = obs.plate_frame
+        say(f"no camera_pose given: plate frame estimated from the depth ({est.method.value}, outline radius "
+            f"{est.radius_m * 1000:.0f} mm, confidence {est.confidence:.2f})")
     result = run_plate(obs, cfg, progress=say)
     files = write_outputs(Path(args.out), obs, result)
     print(summary_text(result), end="")
@@ -119,7 +124,8 @@ def run_plan(args) -> int:
         if not Path(getattr(args, name)).is_file():
             raise UsageError(f"--{name} {getattr(args, name)}: no such file")
     try:
-        # No pose passed: the camera file's camera_pose is taken, and a file without one is an error.
+        # No pose passed: the camera file's camera_pose is taken, else the plate frame is
+        # estimated from the depth (a frame with no plate in it is a usage error).
         obs = perception.load_observation(args.rgb, args.depth, args.camera)
     except perception.CameraFileError as e:
         raise UsageError(f"--camera {e}") from None
