@@ -51,3 +51,27 @@ def outcome_instances(item_map: np.ndarray, labels: tuple[str, ...] | list[str],
                 owner.append(int(k))
     order = sorted(range(len(inst)), key=lambda i: -inst[i].area_px)
     return [inst[i] for i in order], np.array([owner[i] for i in order], dtype=np.int64)
+
+
+def instance_volumes(instances: list[Instance], points_m: np.ndarray, particle_volume_m3: float, K: np.ndarray,
+                     T_plate_camera: np.ndarray) -> np.ndarray:
+    """The simulated volume under each instance: the particles of ``points_m`` (N, 3), plate
+    frame, m, whose image falls inside the instance's mask, times ``particle_volume_m3``.
+
+    A render's splats make a crumb of a few particles look larger than it is (perception's
+    volume of a 7-particle, 0.75 cm^3 crumb: 2.5 cm^3); the simulation knows how much food is there.
+
+    Returns:
+        (len(instances),) m^3.
+    """
+    if not instances:
+        return np.zeros(0)
+    T = np.asarray(T_plate_camera, dtype=float)
+    pc = (np.asarray(points_m, dtype=float) - T[:3, 3]) @ T[:3, :3]  # plate -> camera frame
+    h, w = instances[0].mask.shape
+    front = pc[:, 2] > 1e-6
+    u = np.round(K[0, 0] * pc[front, 0] / pc[front, 2] + K[0, 2]).astype(np.int64)
+    v = np.round(K[1, 1] * pc[front, 1] / pc[front, 2] + K[1, 2]).astype(np.int64)
+    inb = (u >= 0) & (u < w) & (v >= 0) & (v < h)
+    u, v = u[inb], v[inb]
+    return np.array([float(np.count_nonzero(i.mask[v, u])) * particle_volume_m3 for i in instances])

@@ -349,7 +349,8 @@ def reobserve(observation, food_class: str, near_xy: np.ndarray, plate: Plate, p
 def _simulate_item(observation, content, index: int, actions, plate: Plate, config: LoopConfig, predictor,
                    res: ItemResult, timer: _Timer, say) -> list[Candidate]:
     import perception
-    from perception.outcome import outcome_instances
+    from perception.classifiers import BITE_MIN_M3
+    from perception.outcome import instance_volumes, outcome_instances
     from perception.sim2real import sim2real_camera
 
     item = content.items[index].item
@@ -376,7 +377,11 @@ def _simulate_item(observation, content, index: int, actions, plate: Plate, conf
         xy = seen_obs.points_plate()[..., :2]
         on_plate = np.hypot(xy[..., 0], xy[..., 1]) <= plate.radius_m  # food flung off the plate is no item
         inst, owner = outcome_instances(o.item_map, [s.item.food_class for s in sim_items], on_plate)
-        return reobserve(seen_obs, item.food_class, target, plate, predictor, instances=inst, is_item=owner == index)
+        # a crumb is no bite: the simulated volume under an instance, not its splats' footprint
+        vol = instance_volumes(inst, o.positions_m[o.item_slices[index]], float(sim_items[index].particle_volume_m3 or 0.0),
+                               observation.K, seen_obs.T_plate_camera)
+        return reobserve(seen_obs, item.food_class, target, plate, predictor, instances=inst,
+                         is_item=(owner == index) & (vol >= BITE_MIN_M3))
 
     # OpenCV and numpy release the GIL: the outcomes are re-segmented side by side.
     with ThreadPoolExecutor(max_workers=max(1, min(len(outcomes), os.cpu_count() or 1))) as pool:

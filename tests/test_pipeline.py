@@ -152,3 +152,46 @@ def test_a_piece_is_matched_on_the_particles_it_came_from():
     # Another food's instance on those particles is never the item.
     other = next(f for f in ("jello", "tofu", "rice") if f != piece.food_class)
     assert not pipeline.reobserve(obs, other, particles, Plate(), predictor).found
+
+
+def test_a_crumb_torn_off_the_target_is_not_taken_for_a_bite(monkeypatch):
+    """Stub physics: the candidate tears 7 particles (~0.8 cm^3) off the target and drops them
+    3 cm away. Rendered, the crumb's splats look like a bite-sized piece (perception's volume of
+    it is larger than a bite) and would predict better than the block; the simulated volume under
+    it is below a bite, so the loop re-sees the block."""
+    obs, truth = perception.synthetic.load_plate("plate_02")
+    from perception.classifiers import BITE_MIN_M3
+    from repeat_feeding.simulate import render_outcome
+
+    seen = {}
+
+    def fake_simulate(items, plate, plans, camera, quality, arch, seed):
+        target = next(iter(plans.values())).food["centroid_m"]
+        k = int(np.argmin([np.linalg.norm(s.positions_m[:, :2].mean(0) - target[:2]) for s in items]))
+        x = items[k].positions_m.copy()
+        centre = x[:, :2].mean(0)
+        out = -centre / np.linalg.norm(centre)  # towards the plate centre
+        edge = np.argsort((x[:, :2] - centre) @ out)
+        crumb = edge[-7:]
+        # a sliver: a row of particles 7 mm up (its splats read as a solid strip to the floor),
+        # 3 cm beyond the block's edge
+        sp = float(np.cbrt(items[k].particle_volume_m3))
+        base = x[edge[-1], :2] + 0.03 * out
+        along = np.array([-out[1], out[0]])
+        x[crumb] = [[*(base + sp * (i - 3) * along), 0.007] for i in range(7)]
+        moved = [s.positions_m if i != k else x for i, s in enumerate(items)]
+        its = [s if i != k else type(s)(s.item, x, s.colors, s.preset, s.particle_volume_m3) for i, s in enumerate(items)]
+        pos = np.concatenate(moved)
+        ends = np.cumsum([0] + [len(m) for m in moved])
+        slices = tuple(slice(int(a), int(b)) for a, b in zip(ends[:-1], ends[1:], strict=True))
+        o, item_map = render_outcome(pos, its, camera, plate)
+        seen["crumb_m3"] = 7 * items[k].particle_volume_m3
+        return [SimOutcome(a, pos, slices, o.rgb, o.depth, sim_time_s=0.1, particle_spacing_m=o.particle_spacing_m,
+                           item_map=item_map) for a in plans]
+
+    monkeypatch.setattr(pipeline, "simulate_candidates", fake_simulate)
+    res = run_plate(obs, LoopConfig(threshold=0.999, arch="cpu", candidates=("push_pos_x",)))
+    assert seen and seen["crumb_m3"] < BITE_MIN_M3
+    for r in [r for r in res.items if r.decision.simulated]:
+        again = r.outcome_items["push_pos_x"]
+        assert again.volume_m3 > 0.5 * r.item.volume_m3  # the item, not the crumb
