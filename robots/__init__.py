@@ -7,13 +7,13 @@ validation of SkillPlans in MuJoCo.
 """
 from .config import CameraConfig, JointLimits, RobotConfig, load_config
 from .errors import ModelFileError, RobotConfigError, RobotError, TrajectoryError, UnknownRobotError
-from .robot import Robot, available, load
+from .robot import ConfigFailure, Robot, available, load, load_available
 from .timing import JointTrajectory, parameterize
 from .transforms import Transform
 from .validate import ValidationReport, Validator, Violation, validate
 
 __all__ = [
-    "CameraConfig", "JointLimits", "JointTrajectory", "ModelFileError", "Robot", "RobotConfig", "RobotConfigError",
+    "CameraConfig", "ConfigFailure", "JointLimits", "JointTrajectory", "ModelFileError", "Robot", "RobotConfig", "RobotConfigError",
     "RobotError", "Transform", "TrajectoryError", "UnknownRobotError", "ValidationReport", "Validator", "Violation",
-    "available", "load", "load_config", "parameterize", "validate",
+    "available", "load", "load_available", "load_config", "parameterize", "validate",
 ]

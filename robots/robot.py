@@ -1,6 +1,7 @@
 """The ``Robot`` type: one embodiment's config plus its compiled MuJoCo model."""
 from __future__ import annotations
 
+from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
@@ -10,7 +11,7 @@ import numpy as np
 from skills import Plate
 
 from .config import UTENSIL_JOINTS, JointLimits, RobotConfig, config_paths, load_config
-from .errors import UnknownRobotError
+from .errors import RobotError, UnknownRobotError
 from .model import ENV_BITS, TINE_GEOMS, build_model
 from .transforms import Transform
 
@@ -102,6 +103,31 @@ def _names(m: mujoco.MjModel) -> set[str]:
 def available() -> list[str]:
     """Names of every robot config shipped in ``robots/configs``."""
     return list(config_paths())
+
+
+@dataclass(frozen=True)
+class ConfigFailure:
+    """A shipped robot config that did not load: its name, file and why (the error's message)."""
+
+    name: str
+    path: Path
+    error: str
+
+
+def load_available() -> tuple[list[Robot], list[ConfigFailure]]:
+    """Every shipped robot that loads, and the configs that do not (one broken config must not
+    hide the others from a listing or a validation matrix).
+
+    Returns:
+        (robots in :func:`available` order, failures in the same order).
+    """
+    ok, bad = [], []
+    for name, path in config_paths().items():
+        try:
+            ok.append(load(name))
+        except (RobotError, ValueError, OSError) as e:  # MuJoCo's own load errors are ValueErrors
+            bad.append(ConfigFailure(name, path, f"{type(e).__name__}: {e}"))
+    return ok, bad
 
 
 @lru_cache(maxsize=16)

@@ -86,3 +86,22 @@ def test_validate_all_into_a_closed_pipe_ends_quietly():
                        capture_output=True, text=True, timeout=300)
     assert len(p.stdout.splitlines()) == 2
     assert "Traceback" not in p.stderr and "BrokenPipeError" not in p.stderr, p.stderr
+
+
+def test_a_broken_config_is_reported_and_skipped_by_the_listing_and_validate_all(tmp_path, capsys, monkeypatch):
+    import robots.robot
+    from robots.config import config_paths
+
+    broken = tmp_path / "broken_arm.toml"
+    broken.write_text('name = "broken_arm"\n[model]\nsource = "mjcf"\n')  # no arm, no model file
+    shipped = config_paths()
+    monkeypatch.setattr(robots.robot, "config_paths", lambda: {"broken_arm": broken, "franka_panda": shipped["franka_panda"]})
+    assert main(["robots", "--json"]) == 2
+    out = capsys.readouterr()
+    assert [r["name"] for r in json.loads(out.out)] == ["franka_panda"]
+    assert "skipped robot 'broken_arm'" in out.err and str(broken) in out.err
+    assert main(["validate", "--all", "--json"]) == 2
+    out = capsys.readouterr()
+    res = json.loads(out.out)
+    assert {r["robot"] for r in res["results"]} == {"franka_panda"} and res["cases"] > 0
+    assert "skipped robot 'broken_arm'" in out.err and "1 robot config(s) did not load" in out.err

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from typing import TypedDict
 
 
@@ -28,7 +29,9 @@ class RobotRow(TypedDict):
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("robots", help="list the robot embodiments (configs in robots/configs)",
-                       description="List every robot config: arm joints, flange, camera, plate placement.")
+                       description="List every robot config: arm joints, flange, camera, plate placement. A config "
+                                   "that does not load is reported on stderr with its file and skipped; the exit "
+                                   "code is then 2.")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     p.set_defaults(func=run)
 
@@ -37,11 +40,11 @@ def run(args: argparse.Namespace) -> int:
     import robots
 
     rows: list[RobotRow] = []
-    for name in robots.available():
-        r = robots.load(name)
+    loaded, broken = robots.load_available()
+    for r in loaded:
         c = r.config
         rows.append({
-            "name": name,
+            "name": r.name,
             "arm_joints": list(r.arm_joints),
             "dof": r.n_arm,
             "flange": c.flange,
@@ -50,12 +53,20 @@ def run(args: argparse.Namespace) -> int:
             "plate_center_m": list(c.plate.center_m),
             "description": c.description,
         })
+    report_broken(broken, "robots")
     if args.json:
         print(json.dumps(rows, indent=2))
-        return 0
+        return 2 if broken else 0
     print(f"{'robot':20s} {'dof':>3s}  {'flange':18s} {'camera':22s} {'plate centre (m)':22s}")
     for row in rows:
         cam = f"{row['camera']['name']} ({row['camera']['mount']})"
         pc = ", ".join(f"{v:.3f}" for v in row["plate_center_m"])
         print(f"{row['name']:20s} {row['dof']:3d}  {row['flange']:18s} {cam:22s} ({pc})")
-    return 0
+    return 2 if broken else 0
+
+
+def report_broken(broken, command: str) -> None:
+    """One stderr line per robot config that did not load (``robots.ConfigFailure``)."""
+    for b in broken:
+        print(f"repeat-feeding {command}: skipped robot {b.name!r}: its config {b.path} does not load: {b.error}",
+              file=sys.stderr)

@@ -28,7 +28,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     src = p.add_mutually_exclusive_group()
     src.add_argument("--trajectory", metavar="FILE", help="a SkillPlan JSON file")
     src.add_argument("--skill", help="a skill name: " + ", ".join(_skill_names()))
-    src.add_argument("--all", action="store_true", help="every skill on every robot (or on --robot) at four placements")
+    src.add_argument("--all", action="store_true", help="every skill on every robot (or on --robot) at four placements; "
+                     "a robot config that does not load is reported and skipped (exit 2 at the end)")
     p.add_argument("--food", metavar="X,Y,YAW", help="food placement in the plate frame: x m, y m, major axis deg (default 0,0,0)")
     p.add_argument("--food-class", help="food class for --skill (default: the skill's representative food)")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
@@ -61,7 +62,13 @@ def run(args: argparse.Namespace) -> int:
     from robots.validation_cases import food_at, plan_skill, run_matrix
 
     if args.all:
-        bots = [robots.load(args.robot)] if args.robot else [robots.load(n) for n in robots.available()]
+        if args.robot:
+            bots, broken = [robots.load(args.robot)], list[robots.ConfigFailure]()
+        else:  # a broken config is reported and skipped; the others are still validated
+            from .robots_cmd import report_broken
+
+            bots, broken = robots.load_available()
+            report_broken(broken, "validate")
         from tqdm import tqdm
 
         bar = tqdm(total=len(bots) * len(skills.available()) * 4, desc="validate", unit="case", file=sys.stderr,
@@ -87,6 +94,10 @@ def run(args: argparse.Namespace) -> int:
                       f"clearance margin {margin:>10s}{why}")
             print(f"{n_ok}/{len(rows)} feasible; smallest clearance margin of a feasible case "
                   f"{1e3 * least:.1f} mm (clearances are measured up to 20 mm)")
+        if broken:
+            print(f"{len(broken)} robot config(s) did not load and were skipped: "
+                  + ", ".join(b.name for b in broken), file=sys.stderr)
+            return 2
         return 0 if n_ok == len(rows) else 1
 
     if not args.robot:
