@@ -34,11 +34,21 @@ def pytest_generate_tests(metafunc: pytest.Metafunc) -> None:
     names = robots.available()
     mark = metafunc.definition.get_closest_marker("robots")
     if mark is not None:
-        unknown = set(mark.args) - set(names)
+        unknown = [n for n in mark.args if n not in names]
         if unknown:
-            raise pytest.UsageError(f"@pytest.mark.robots: unknown robots {sorted(unknown)}; available: {names}")
+            # this test fails with the plain message; the rest of the file still runs
+            msg = f"@pytest.mark.robots: unknown robot(s) {', '.join(map(repr, unknown))}; available: {', '.join(names)}"
+            metafunc.parametrize("robot", [pytest.param(_UnknownRobots(msg), id="unknown-robot")], indirect=True)
+            return
         names = [n for n in names if n in mark.args]
     metafunc.parametrize("robot", names, indirect=True)
+
+
+class _UnknownRobots:
+    """The parameter of a test whose robots marker names robots that do not exist."""
+
+    def __init__(self, message: str) -> None:
+        self.message = message
 
 
 @pytest.fixture
@@ -46,21 +56,44 @@ def robot(request: pytest.FixtureRequest):
     """One embodiment (a ``robots.Robot``)."""
     import robots
 
+    if isinstance(request.param, _UnknownRobots):
+        pytest.fail(request.param.message, pytrace=False)
     return robots.load(request.param)
 
 
+#: Groups of violations a failure message lists (the rest are counted).
+MAX_GROUPS = 8
+
+
 def format_failure(report) -> str:
-    """The readable failure message of an infeasible report."""
-    lines = [f"{report.skill} is not feasible on {report.robot}:"]
-    for v in report.violations[:25]:
-        where = f"waypoint {v.waypoint}" if v.waypoint is not None else (f"t={v.t_s:.2f} s" if v.t_s is not None else "")
+    """The readable failure message of an infeasible report: the report's summary, then its
+    violations grouped by kind and joint (how many, where, the worst one's value and limit)."""
+    head = report.summary().splitlines()
+    lines = [f"{report.skill} is not feasible on {report.robot}:",
+             *(ln for ln in head[1:] if not ln.lstrip().startswith("- "))]
+    groups: dict[tuple[str, str | None], list] = {}
+    for v in report.violations:
+        groups.setdefault((v.kind, v.joint), []).append(v)
+    lines.append(f"  {len(report.violations)} violation(s) in {len(groups)} group(s):")
+    for (kind, joint), vs in list(groups.items())[:MAX_GROUPS]:
+        wps = [v.waypoint for v in vs if v.waypoint is not None]
+        ts = [v.t_s for v in vs if v.t_s is not None]
+        if wps:
+            where = f"waypoint {wps[0]}" if len(wps) == 1 else f"waypoints {min(wps)}-{max(wps)}"
+        elif ts:
+            where = f"t={ts[0]:.2f} s" if len(ts) == 1 else f"t={min(ts):.2f}-{max(ts):.2f} s"
+        else:
+            where = "the plan"
+        worst = max(vs, key=lambda v: v.excess if v.excess is not None else float("-inf"))
         extra = ""
-        if v.value is not None and v.limit is not None and v.excess is not None:
-            extra = f" [value {v.value:.6g}, limit {v.limit:.6g}, over by {v.excess:.3g}]"
-        joint = f" joint {v.joint}" if v.joint else ""
-        lines.append(f"  - {v.kind}{joint} at {where}: {v.message}{extra}")
-    if len(report.violations) > 25:
-        lines.append(f"  ... and {len(report.violations) - 25} more")
+        if worst.value is not None and worst.limit is not None and worst.excess is not None:
+            extra = f" [worst: value {worst.value:.6g}, limit {worst.limit:.6g}, over by {worst.excess:.3g}]"
+        count = f" ({len(vs)}x)" if len(vs) > 1 else ""
+        jt = f" joint {joint}" if joint else ""
+        lines.append(f"  - {kind}{jt} at {where}{count}: {worst.message}{extra}")
+    if len(groups) > MAX_GROUPS:
+        rest = sum(len(vs) for vs in list(groups.values())[MAX_GROUPS:])
+        lines.append(f"  ... and {len(groups) - MAX_GROUPS} more group(s), {rest} violation(s)")
     return "\n".join(lines)
 
 
