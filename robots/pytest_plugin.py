@@ -3,7 +3,10 @@
 
 Fixtures:
     robot: parametrized over every embodiment in ``robots.available()`` (a test that takes it runs
-        once per robot). Restrict with ``@pytest.mark.robots("franka_panda", ...)``.
+        once per robot), plus configs outside the package named by ``--robot-config PATH``
+        (repeatable) or the environment variable ``REPEAT_FEEDING_ROBOT_CONFIGS`` (paths separated
+        by ``os.pathsep``); such a robot's name is its file's stem. Restrict with
+        ``@pytest.mark.robots("franka_panda", ...)``.
     validate_skill: ``validate_skill(robot, plan_or_skill, food=None) -> ValidationReport``;
         asserts feasibility and fails with a readable list of what broke (which waypoint or time,
         which joint or geom pair, the value, the limit and by how much).
@@ -19,7 +22,24 @@ Example::
 """
 from __future__ import annotations
 
+import os
+from pathlib import Path
+
 import pytest
+
+#: Environment variable naming robot config files outside the package (``os.pathsep``-separated).
+CONFIGS_ENV = "REPEAT_FEEDING_ROBOT_CONFIGS"
+
+
+def pytest_addoption(parser: pytest.Parser) -> None:
+    parser.addoption("--robot-config", action="append", default=[], metavar="PATH",
+                     help=f"a robot config .toml outside repeat-feeding for the `robot` fixture (repeatable; also ${CONFIGS_ENV})")
+
+
+def _extra_configs(config: pytest.Config) -> dict[str, str]:
+    """Name (the file's stem) -> path of every config given by option or environment."""
+    paths = list(config.getoption("--robot-config") or []) + [p for p in os.environ.get(CONFIGS_ENV, "").split(os.pathsep) if p]
+    return {Path(p).stem: str(Path(p)) for p in paths}
 
 
 def pytest_configure(config: pytest.Config) -> None:
@@ -31,7 +51,8 @@ def pytest_generate_tests(metafunc: pytest.Metafunc) -> None:
         return
     import robots
 
-    names = robots.available()
+    extra = _extra_configs(metafunc.config)
+    names = robots.available() + [n for n in extra if n not in robots.available()]
     mark = metafunc.definition.get_closest_marker("robots")
     if mark is not None:
         unknown = [n for n in mark.args if n not in names]
@@ -41,7 +62,7 @@ def pytest_generate_tests(metafunc: pytest.Metafunc) -> None:
             metafunc.parametrize("robot", [pytest.param(_UnknownRobots(msg), id="unknown-robot")], indirect=True)
             return
         names = [n for n in names if n in mark.args]
-    metafunc.parametrize("robot", names, indirect=True)
+    metafunc.parametrize("robot", [pytest.param(extra.get(n, n), id=n) for n in names], indirect=True)
 
 
 class _UnknownRobots:
@@ -58,6 +79,8 @@ def robot(request: pytest.FixtureRequest):
 
     if isinstance(request.param, _UnknownRobots):
         pytest.fail(request.param.message, pytrace=False)
+    if str(request.param).endswith(".toml") and not Path(request.param).is_file():
+        pytest.fail(f"robot config {request.param} (from --robot-config or ${CONFIGS_ENV}) does not exist", pytrace=False)
     return robots.load(request.param)
 
 

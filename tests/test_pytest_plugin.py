@@ -46,3 +46,39 @@ def test_an_infeasible_plan_fails_with_its_summary_and_grouped_violations(pytest
     listed = [ln for ln in out.splitlines() if ln.strip().startswith("- ")]
     assert 1 <= len(listed) <= 8  # grouped, not one line per waypoint
     assert any("x)" in ln for ln in listed)  # a group says how many it holds
+
+
+def test_a_config_outside_the_package_joins_the_robot_fixture(pytester, monkeypatch):
+    from pathlib import Path
+
+    import robots
+
+    # the UR5's config under another name, outside the package (its model comes from
+    # example-robot-data, so the copy loads from anywhere)
+    src = Path(robots.__file__).parent / "configs" / "ur5.toml"
+    mine = pytester.path / "my_arm.toml"
+    mine.write_text(src.read_text().replace('name = "ur5"', 'name = "my_arm"'))
+    pytester.makepyfile(test_outside="""
+        import pytest
+
+        @pytest.mark.robots("my_arm", "franka_panda")
+        def test_names(robot):
+            assert robot.name in ("my_arm", "franka_panda")
+    """)
+    res = pytester.runpytest("-p", "no:cacheprovider", "-v", "--robot-config", str(mine))
+    res.assert_outcomes(passed=2)
+    assert "test_names[my_arm]" in res.stdout.str()
+    monkeypatch.setenv("REPEAT_FEEDING_ROBOT_CONFIGS", str(mine))
+    res = pytester.runpytest("-p", "no:cacheprovider", "-v")
+    res.assert_outcomes(passed=2)
+    monkeypatch.setenv("REPEAT_FEEDING_ROBOT_CONFIGS", str(pytester.path / "nowhere.toml"))
+    pytester.makepyfile(test_outside="""
+        import pytest
+
+        @pytest.mark.robots("nowhere")
+        def test_missing(robot):
+            pass
+    """)
+    res = pytester.runpytest("-p", "no:cacheprovider")
+    res.assert_outcomes(errors=1)
+    assert "does not exist" in res.stdout.str()
