@@ -22,6 +22,14 @@ def test_hil_with_faults_prints_the_contract_fields(tmp_path, capsys):
     assert "safety_stop (force_limit)" in text and "same decisions at the same cycles" in text
     assert main(["replay", str(tmp_path / "corrupt"), "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["same_decisions"] is True
+    # the --log-dir itself: every run in it is replayed (one per fault)
+    assert main(["replay", str(tmp_path)]) == 0
+    text = capsys.readouterr().out
+    assert all(f"of {tmp_path / r}" in text for r in ("corrupt", "force_spike"))
+    assert "2/2 runs replayed with the same decisions" in text
+    assert main(["replay", str(tmp_path), "--json"]) == 0
+    runs = json.loads(capsys.readouterr().out)
+    assert sorted(r["log"].rsplit("/", 1)[1] for r in runs) == ["corrupt", "force_spike"]
 
 
 @pytest.mark.parametrize("argv, msg", [
