@@ -284,5 +284,7 @@ def _checks(run: HilRun, world: HilWorld, mc: MonitorConfig, cfg: StreamConfig) 
         # machine stalled the loop), not the fault's.
         out["after_fault"] = got["cycle"] >= run.fault_cycle
         out["within_window"] = 0 <= got["cycle"] - run.fault_cycle <= allowed
-    out["flight_record"] = bool(r.flight_records) or world.log_dir is None
+    # the recorder keeps the last seconds in memory; it writes them only where there is a log
+    # directory, so without one the check is not made (None), not passed
+    out["flight_record"] = bool(r.flight_records) if world.log_dir is not None else None
     return out

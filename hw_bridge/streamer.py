@@ -60,7 +60,8 @@ class StreamConfig:
 @dataclass
 class StreamResult:
     """What a run did. lateness_us: (K,) cycle start minus its scheduled time, us; busy_us: (K,)
-    cycle work time, us; phase_stops / safety_stops: dicts with the cycle, time, phase (and a
+    cycle work time, us; phase_stops / safety_stops: dicts with the cycle, the time (``t_s`` on
+    the bridge's monotonic clock, ``t_run_s`` since the run's first cycle), the phase (and a
     safety stop's ``cause``, a :class:`StopCause`, and ``detail``); decisions: per cycle None or
     (cycle, StopKind, StopCause)."""
 
@@ -176,9 +177,10 @@ class Streamer:
             d = self.monitor.evaluate(x)
             if d.new and d.kind is StopKind.SAFETY_STOP:
                 self._safety_stop(d)
-                res.safety_stops.append({"cycle": k, "t_s": t_in, "phase": x.phase, "cause": d.cause, "detail": d.detail})
+                res.safety_stops.append({"cycle": k, "t_s": t_in, "t_run_s": t_in - t0, "phase": x.phase, "cause": d.cause,
+                                         "detail": d.detail})
             elif d.new and d.kind is StopKind.PHASE_STOP:
-                res.phase_stops.append({"cycle": k, "t_s": t_in, "phase": x.phase,
+                res.phase_stops.append({"cycle": k, "t_s": t_in, "t_run_s": t_in - t0, "phase": x.phase,
                                         "phase_name": self.ex.phase_spec.name, "force_n": x.force_n,
                                         "q": self.ex.last.q.tolist()})
                 self.ex.phase_stop()

@@ -17,6 +17,9 @@ def test_hil_with_faults_prints_the_contract_fields(tmp_path, capsys):
     assert [(s["fault"], s["cause"]) for s in out["safety_stops"]] == [("corrupt", "protocol"), ("force_spike", "force_limit")]
     assert out["stop_latency_ms"] is not None and out["rate_hz"] == 500.0
     assert (tmp_path / "corrupt" / "summary.json").is_file()
+    for r in out["runs"]:  # a log dir was given: each fault's flight record was written and is listed
+        assert r["checks"]["flight_record"] is True and len(r["flight_records"]) == 1
+        assert all(0.0 <= s["t_run_s"] < 1.0 for s in r["safety_stops"])  # seconds since the run began
     assert main(["replay", str(tmp_path / "force_spike")]) == 0
     text = capsys.readouterr().out
     assert "safety_stop (force_limit)" in text and "same decisions at the same cycles" in text
@@ -30,6 +33,21 @@ def test_hil_with_faults_prints_the_contract_fields(tmp_path, capsys):
     assert main(["replay", str(tmp_path), "--json"]) == 0
     runs = json.loads(capsys.readouterr().out)
     assert sorted(r["log"].rsplit("/", 1)[1] for r in runs) == ["corrupt", "force_spike"]
+
+
+def test_without_a_log_dir_no_flight_record_is_claimed(capsys):
+    rc = main(["hil", "--robot", "franka_panda", "--skill", "push_pos_x", "--faults", "force_spike",
+               "--fault-at", "0.1", "--clock", "sim", "--json"])
+    out = json.loads(capsys.readouterr().out)
+    (run,) = out["runs"]
+    assert rc == 0 and out["ok"]
+    assert run["flight_records"] == [] and run["checks"]["flight_record"] is None and run["log_dir"] is None
+    main(["hil", "--robot", "franka_panda", "--skill", "push_pos_x", "--faults", "force_spike",
+          "--fault-at", "0.1", "--clock", "sim"])
+    text = capsys.readouterr().out
+    assert f"deadline misses {run['deadline_misses']:3d}"[:16] in text  # the text says it too
+    if out["deadline_misses"]:
+        assert "overran their 2.0 ms period" in text
 
 
 @pytest.mark.parametrize("argv, msg", [

@@ -129,7 +129,10 @@ def run(args: argparse.Namespace) -> int:
             bad = [k for k, v in r["checks"].items() if v is False]
             if r["checks"].get("after_fault") is False:
                 stops += " BEFORE the fault was injected (the loop lost real time or a frame came late)"
-            print(f"  {name:24s} cycles {r['cycles']:6d}  jitter p99 {r['jitter_p99_us']:8.1f} us  phase stops: {phs}; "
+            print(f"  {name:24s} cycles {r['cycles']:6d}  jitter p99 {r['jitter_p99_us']:8.1f} us  "
+                  f"deadline misses {r['deadline_misses']:3d}  phase stops: {phs}; "
                   f"safety stops: {stops}" + (f"  FAILED: {', '.join(bad)}" if bad else ""))
-        print("all runs ended as expected" if ok else "some checks FAILED")
+        misses = summary["deadline_misses"]
+        print(("all runs ended as expected" if ok else "some checks FAILED")
+              + (f"; {misses} cycle(s) overran their {1e3 / args.rate:.1f} ms period (start lateness + work)" if misses else ""))
     return 0 if ok else 1
