@@ -7,23 +7,27 @@ in metres, so a tilted camera (up to :data:`MAX_TILT_DEG`) sees the same circle 
 straight down:
 
 1. Support planes: RANSAC planes of the valid depth points, one after another (each takes its
-   inliers out). The first, with most support, is the surface the plate stands on (the table),
-   or the plate itself when it fills the view.
-2. Outlines: on each plane, each large connected region of its inliers is lifted onto the plane
-   and a circle is fitted (RANSAC) to its outline. The plate's eating surface is the circle
-   that the region lies inside (food and depth holes punch holes in it and dent its outline;
-   circles the region would spill out of are refused) and whose outline it follows round the
-   largest share of its circumference (:attr:`PlateFrame.coverage`).
-3. The eating surface lies :data:`PLATE_LEVEL_M` above the table (a plate's foot and base).
-   Planes at the table's own level (a mat, the table between items), far below it (the floor)
-   or high above it (the top of a round food) are taken only when no circle lies in that band.
+   inliers out). The first, with most support, is the surface the plate stands on (the table).
+2. The plate's outline: what stands on the table (:data:`OUTLINE_MIN_HEIGHT_M` to
+   :data:`OBJECT_MAX_HEIGHT_M` above it; cables over the rim opened away) is split into
+   connected regions; each region's outline pixels, as 3-D points dropped onto the table plane,
+   are fitted with a circle (RANSAC) that the region does not spill out of. The plate is the
+   circle its outline follows round the largest share of the circumference
+   (:attr:`PlateFrame.coverage`), at least :data:`MIN_OUTLINE_RADIUS_M` in radius: food on the
+   plate dents the outline only where it hangs over the edge, a mat below the plate is too low
+   to count, and a cup or a food on the table is smaller.
+3. The floor: the origin is moved down onto the lowest well-supported level inside the circle
+   (the plate's eating surface; its rim and its slope are higher).
+4. No outline against a table (the plate fills the view): each plane's own regions are fitted
+   the same way and the eating surface is the round one at a plate's height above the largest
+   plane (confidence halved).
 
-The plate frame: z is the plane's normal towards the camera, the origin the circle's centre on
-the plane, x the camera's x axis projected onto the plane (a round plate has no x of its own;
+The plate frame: z is the floor's normal towards the camera, the origin the circle's centre on
+the floor, x the camera's x axis projected onto the plane (a round plate has no x of its own;
 when the robot knows the plate's yaw, it rotates the frame about z).
 
 Missing depth (25-40 % on a RealSense at a plate: glare, dark or thin things) only removes
-points; the outline's circle fit skips the image border.
+points; outline pixels at the image border or without depth are not fitted.
 """
 from __future__ import annotations
 
@@ -42,9 +46,13 @@ PLANE_INLIER_M = 0.003
 #: Radius of a plate's (or a bowl's, or a box compartment's) eating surface, m.
 MIN_PLATE_RADIUS_M = 0.04
 MAX_PLATE_RADIUS_M = 0.20
-#: Height band of a plate's eating surface above the plane it stands on, m (plate base and foot;
-#: provisional, from the plates in ``tests/data/real_plates``: 9-37 mm).
-PLATE_LEVEL_M = (0.006, 0.045)
+#: Height band of a plate's eating surface above the plane it stands on, m (its base and foot),
+#: used when no outline against the table is found. Provisional: chosen to hold the floors of the
+#: plates and bowls of ``tests/data/real_plates`` (3-11 mm above the table) and of deep plates.
+PLATE_LEVEL_M = (0.002, 0.045)
+#: What rises at least this far above the table is looked at for a plate's outline, m (a plate's
+#: edge stands 10-35 mm above the table on the development frames; a mat or a cloth does not).
+OUTLINE_MIN_HEIGHT_M = 0.006
 #: An outline point is on the circle within this distance, m.
 CIRCLE_INLIER_M = 0.004
 #: The region may spill this far out of its circle (depth noise at the rim), m, for at most
@@ -269,7 +277,7 @@ def _outline_circles(table: _Plane, points: np.ndarray, valid: np.ndarray,
     h, w = valid.shape
     n, d = table.normal, table.offset
     above = points @ n + d
-    region = valid & (above > PLATE_LEVEL_M[0]) & (above < OBJECT_MAX_HEIGHT_M)
+    region = valid & (above > OUTLINE_MIN_HEIGHT_M) & (above < OBJECT_MAX_HEIGHT_M)
     region = cv2.morphologyEx(region.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((9, 9), np.uint8))
     region = cv2.morphologyEx(region, cv2.MORPH_OPEN, np.ones((7, 7), np.uint8))
     num, lab, stats, _ = cv2.connectedComponentsWithStats(region, connectivity=8)

@@ -186,3 +186,25 @@ def test_the_centre_of_a_tilted_outline_is_not_the_centre_of_its_ellipse():
     cu, cv = (K @ centre[:3])[:2] / centre[2]
     assert math.hypot(cu - ellipse.center_px[0], cv - ellipse.center_px[1]) > 3  # px: they differ
     assert plate_centre_error_m(ellipse, T, K, 0.02) < 0.001
+
+
+def test_a_bowl_that_fills_the_view_is_found_by_its_floor():
+    # a deep bowl seen from close: its wide rim fills the image edges, no table is in view, so
+    # there is no outline against a table; the floor's own round outline gives the frame
+    eye = _tilted_eye(10.0, dist=0.25)
+    depth, K, T_true = _ray_cast(eye, (0.0, 0.0, 0.0), radius=0.06, rim=0.04, rim_width=0.3, foot=0.01,
+                                 hole_share=0.1)
+    T = perception.plate_frame.plate_frame_from_depth(depth, K)
+    assert T.method is Method.SURFACE_OUTLINE and T.radius_m == pytest.approx(0.06, abs=0.004)
+    assert np.linalg.norm(np.linalg.inv(T)[:3, 3] - np.linalg.inv(T_true)[:3, 3]) < 0.003
+    assert T.confidence < 0.5  # less sure without a table around it
+
+
+@pytest.mark.parametrize("name", ["plate_01", "plate_08", "plate_14"])
+def test_the_synthetic_plates_frame_from_their_depth_matches_their_known_pose(name):
+    obs, _ = perception.synthetic.load_plate(name)
+    T = perception.plate_frame.plate_frame_from_depth(obs.depth, obs.K)
+    true_cam = np.linalg.inv(obs.camera_pose)  # plate frame in the camera frame
+    est_cam = np.linalg.inv(T)
+    assert np.linalg.norm(est_cam[:3, 3] - true_cam[:3, 3]) < 0.002
+    assert math.degrees(math.acos(np.clip(est_cam[:3, 2] @ true_cam[:3, 2], -1, 1))) < 1.0
