@@ -73,6 +73,8 @@ class DHTable:
 
     rows: (n, 4) of (theta_offset rad, d m, a m, alpha rad) per arm joint.
     standard: T_i = Rz(theta) Tz(d) Tx(a) Rx(alpha); modified (Craig): Rx(alpha) Tx(a) Rz(theta) Tz(d).
+    theta_i = signs_i * q_i + theta_offset_i: signs (n,) of +1 / -1 (default all +1) where the
+    model's joint turns the other way than the table's (a joint mapping, say so in ``source``).
     base: fixed transform applied before the first row; tool: after the last row.
     """
 
@@ -81,6 +83,7 @@ class DHTable:
     base: Transform
     tool: Transform
     source: str
+    signs: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -323,13 +326,16 @@ def load_config(path: str | Path) -> RobotConfig:
     dh = None
     if r.has("dh"):
         d = r.table("dh")
-        d.check_known({"convention", "rows", "base", "tool", "source"})
+        d.check_known({"convention", "rows", "base", "tool", "source", "signs"})
         rows = d.data.get("rows")
         if not isinstance(rows, list) or len(rows) != n or not all(isinstance(x, list) and len(x) == 4 for x in rows):
             raise d.err("rows", f"must be {n} rows of [theta_offset_rad, d_m, a_m, alpha_rad], got {rows!r}")
+        signs = d.data.get("signs")
+        if signs is not None and (not isinstance(signs, list) or len(signs) != n or any(x not in (1, -1) for x in signs)):
+            raise d.err("signs", f"must be {n} values of 1 or -1 (one per arm joint), got {signs!r}")
         dh = DHTable(d.str("convention", allowed=DH_CONVENTIONS), np.array(rows, dtype=float),
                      d.transform("base", required=False), d.transform("tool", required=False),
-                     d.str("source"))
+                     d.str("source"), None if signs is None else np.array(signs, dtype=float))
     ik = r.table("ik", required=False)
     ik.check_known({"posture_cost"})
     return RobotConfig(

@@ -21,13 +21,14 @@ def dh_fk(table: DHTable, q: np.ndarray) -> Transform:
     """Flange pose in the base frame for arm joints q (n,), rad, from the DH table.
 
     Standard: T_i = Rz(theta) Tz(d) Tx(a) Rx(alpha); modified (Craig): Rx(alpha) Tx(a) Rz(theta) Tz(d);
-    theta = q_i + theta_offset_i.
+    theta = sign_i * q_i + theta_offset_i (``table.signs``, default +1).
     """
     q = np.asarray(q, dtype=float)
     if q.shape != (len(table.rows),):
         raise ValueError(f"q must have {len(table.rows)} values, got {q.shape}")
     f = _standard if table.convention == "standard" else _modified
+    signs = np.ones(len(q)) if table.signs is None else table.signs
     T = table.base.matrix()
-    for (off, d, a, alpha), qi in zip(table.rows, q, strict=True):
-        T = T @ f(qi + off, d, a, alpha)
+    for (off, d, a, alpha), qi, sg in zip(table.rows, q, signs, strict=True):
+        T = T @ f(sg * qi + off, d, a, alpha)
     return Transform.from_matrix(T @ table.tool.matrix())

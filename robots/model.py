@@ -1,8 +1,9 @@
 """Assemble the MuJoCo model of one embodiment: arm + utensil + table + plate + camera.
 
 The arm comes from the config's model source: an MJCF file beside the config, or a URDF from
-the example-robot-data package (its ``package://`` paths resolved, DAE visuals dropped since
-MuJoCo cannot load them, STL collision meshes kept). The 2-DoF utensil (``models/utensil``) is
+the example-robot-data package (its ``package://`` paths resolved, visuals dropped). MuJoCo reads
+STL, OBJ and MSH meshes only: a collision mesh in another format trimesh reads (DAE, through
+pycollada; PLY, GLB ...) is converted to STL once and kept in :func:`mesh_cache_dir`. The 2-DoF utensil (``models/utensil``) is
 attached at the flange through the config's mount transform. The world frame is the robot base
 frame.
 
@@ -12,9 +13,12 @@ environment; nothing collides with itself inside the utensil or the environment.
 """
 from __future__ import annotations
 
+import hashlib
 import math
+import os
 import re
 import sysconfig
+import tempfile
 from pathlib import Path
 
 import mujoco
@@ -46,18 +50,86 @@ def example_robot_data_root() -> Path:
     )
 
 
+#: Mesh formats MuJoCo reads itself.
+MUJOCO_MESH_SUFFIXES = (".stl", ".obj", ".msh")
+#: Environment variable naming the cache folder of converted meshes.
+CACHE_ENV = "REPEAT_FEEDING_CACHE"
+
+
+def mesh_cache_dir() -> Path:
+    """Where converted meshes are kept: ``$REPEAT_FEEDING_CACHE/meshes``, else
+    ``$XDG_CACHE_HOME/repeat-feeding/meshes`` (default ``~/.cache``)."""
+    if os.environ.get(CACHE_ENV):
+        return Path(os.environ[CACHE_ENV]) / "meshes"
+    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    return base / "repeat-feeding" / "meshes"
+
+
+def converted_mesh(src: Path) -> Path:
+    """An STL copy of a mesh MuJoCo cannot read (converted on first use, then taken from the
+    cache; the name carries a hash of the source's path, size and time, so an edited source is
+    converted again).
+
+    Raises:
+        ModelFileError: the file is missing or trimesh cannot read it (a DAE needs pycollada).
+    """
+    src = Path(src)
+    if not src.is_file():
+        raise ModelFileError(f"mesh {src} does not exist")
+    st = src.stat()
+    key = hashlib.sha1(f"{src.resolve()}|{st.st_size}|{st.st_mtime_ns}".encode()).hexdigest()[:16]
+    dst = mesh_cache_dir() / f"{src.stem}-{key}.stl"
+    if dst.is_file():
+        return dst
+    import trimesh
+
+    try:
+        mesh = trimesh.load(str(src), force="mesh")
+    except ImportError as e:
+        raise ModelFileError(f"mesh {src}: trimesh needs {e.name or 'a reader'} for {src.suffix} files "
+                             "(`pip install pycollada` for DAE)") from None
+    except Exception as e:
+        raise ModelFileError(f"mesh {src}: trimesh could not read it: {e}") from None
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+        raise ModelFileError(f"mesh {src}: no triangles in it")
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=dst.parent, suffix=".stl.part")
+    os.close(fd)
+    mesh.export(tmp, file_type="stl")
+    os.replace(tmp, dst)  # another process converting the same mesh writes the same file
+    return dst
+
+
+def urdf_mesh_conversions(cfg: RobotConfig) -> list[tuple[Path, Path]]:
+    """The (source, STL in the cache) pairs of a URDF config's collision meshes that MuJoCo
+    cannot read; empty for an MJCF config."""
+    if cfg.model_source != "example-robot-data":
+        return []
+    root = example_robot_data_root()
+    text = re.sub(r"<visual\b.*?</visual>", "", (root / cfg.model_path).read_text(), flags=re.S)
+    text = text.replace("package://example-robot-data/robots/", str(root) + "/")
+    meshes = dict.fromkeys(re.findall(r'<mesh\s+filename="([^"]+)"', text))
+    return [(Path(m), converted_mesh(Path(m))) for m in meshes if Path(m).suffix.lower() not in MUJOCO_MESH_SUFFIXES]
+
+
 def _urdf_spec(cfg: RobotConfig) -> mujoco.MjSpec:
     root = example_robot_data_root()
     path = root / cfg.model_path
     if not path.is_file():
         raise ModelFileError(f"{cfg.path}: [model.path] URDF {path} does not exist")
     text = path.read_text()
-    # MuJoCo cannot read the DAE visuals; collision meshes are what we validate against.
+    # Collision meshes are what we validate against; visuals are not needed.
     text = re.sub(r"<visual\b.*?</visual>", "", text, flags=re.S)
     text = text.replace("package://example-robot-data/robots/", str(root) + "/")
-    for mesh in re.findall(r'<mesh\s+filename="([^"]+)"', text):
+    for mesh in dict.fromkeys(re.findall(r'<mesh\s+filename="([^"]+)"', text)):
         if not Path(mesh).is_file():
             raise ModelFileError(f"{cfg.path}: mesh {mesh} referenced by {path.name} does not exist")
+        if Path(mesh).suffix.lower() not in MUJOCO_MESH_SUFFIXES:
+            try:
+                stl = converted_mesh(Path(mesh))
+            except ModelFileError as e:
+                raise ModelFileError(f"{cfg.path}: {e}") from None
+            text = text.replace(f'filename="{mesh}"', f'filename="{stl}"')
     for link in cfg.drop_links:
         if not re.search(rf'<link\s+name="{re.escape(link)}"', text):
             raise RobotConfigError(str(cfg.path), "model.drop_links", f"link {link!r} is not in {path.name}")

@@ -8,7 +8,7 @@ import robots
 from robots.dh import dh_fk
 
 
-@pytest.mark.parametrize("name", ["franka_panda", "kinova_gen3_7dof", "kinova_gen3_6dof", "ur5"])
+@pytest.mark.parametrize("name", ["franka_panda", "kinova_gen3_7dof", "kinova_gen3_6dof", "kinova_jaco2_6dof", "ur5"])
 def test_flange_fk_matches_published_dh_within_1mm(name):
     r = robots.load(name)
     dh = r.config.dh

@@ -25,6 +25,7 @@ class RobotRow(TypedDict):
     camera: CameraRow
     plate_center_m: list[float]
     description: str
+    converted_meshes: int
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -38,12 +39,14 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     import robots
+    from robots.model import mesh_cache_dir, urdf_mesh_conversions
 
     rows: list[RobotRow] = []
     loaded, broken = robots.load_available()
     for r in loaded:
         c = r.config
         rows.append({
+            "converted_meshes": len(urdf_mesh_conversions(c)),
             "name": r.name,
             "arm_joints": list(r.arm_joints),
             "dof": r.n_arm,
@@ -57,11 +60,15 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(rows, indent=2))
         return 2 if broken else 0
-    print(f"{'robot':20s} {'dof':>3s}  {'flange':18s} {'camera':22s} {'plate centre (m)':22s}")
+    print(f"{'robot':20s} {'dof':>3s}  {'flange':22s} {'camera':22s} {'plate centre (m)':22s}")
     for row in rows:
         cam = f"{row['camera']['name']} ({row['camera']['mount']})"
         pc = ", ".join(f"{v:.3f}" for v in row["plate_center_m"])
-        print(f"{row['name']:20s} {row['dof']:3d}  {row['flange']:18s} {cam:22s} ({pc})")
+        print(f"{row['name']:20s} {row['dof']:3d}  {row['flange']:22s} {cam:22s} ({pc})")
+    for row in rows:
+        if row["converted_meshes"]:
+            print(f"{row['name']}: {row['converted_meshes']} collision meshes MuJoCo cannot read (DAE) are converted "
+                  f"to STL, kept in {mesh_cache_dir()}")
     return 2 if broken else 0
 
 
