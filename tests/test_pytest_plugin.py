@@ -10,7 +10,7 @@ def test_an_unknown_robot_in_the_marker_fails_that_test_and_the_rest_still_run(p
 
         @pytest.mark.robots("jaco_9000")
         def test_typo(robot):
-            pass
+            assert robot.name == "jaco_9000"
 
         @pytest.mark.robots("franka_panda")
         def test_fine(robot):
@@ -77,7 +77,7 @@ def test_a_config_outside_the_package_joins_the_robot_fixture(pytester, monkeypa
 
         @pytest.mark.robots("nowhere")
         def test_missing(robot):
-            pass
+            assert robot.name == "nowhere"
     """)
     res = pytester.runpytest("-p", "no:cacheprovider")
     res.assert_outcomes(errors=1)

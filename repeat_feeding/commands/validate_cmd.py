@@ -62,8 +62,9 @@ def run(args: argparse.Namespace) -> int:
     from robots.validation_cases import food_at, plan_skill, run_matrix
 
     if args.all:
+        broken: list[robots.ConfigFailure]
         if args.robot:
-            bots, broken = [robots.load(args.robot)], list[robots.ConfigFailure]()
+            bots, broken = [robots.load(args.robot)], []
         else:  # a broken config is reported and skipped; the others are still validated
             from .robots_cmd import report_broken
 
