@@ -2,7 +2,9 @@
 
 1. Streaming: ``--seconds`` (10) at 1 kHz and at 500 Hz on the monotonic clock, the push plan on
    the MuJoCo contact F/T source (held at its end if the plan is shorter): cycle-start lateness
-   (jitter) p50 / p99 / max and deadline misses (cycle work running past the next cycle's start).
+   (jitter) p50 / p99 / max and deadline misses (cycle work running past the next cycle's start);
+   then 500 Hz again writing a session log (every cycle and CAN frame, in a temporary folder),
+   side by side with the run without.
 2. Stop latency: ``--trials`` (30) short runs at 1 kHz with a force spike over the limit at a
    random time; the latency is from the over-threshold F/T frame on the bus to the bridge's STOP
    frame on the bus (timestamps of a passive node on the same virtual bus).
@@ -23,11 +25,14 @@ TARGET_P99_JITTER_US_500HZ = 200.0
 TARGET_P99_STOP_LATENCY_MS = 2.0
 
 
-def _stream(robot, plan, traj, rate_hz: float, seconds: float) -> dict:
-    run = run_once(robot, plan, traj, rate_hz=rate_hz, realtime=True, max_duration_s=seconds,
-                   hold_after_s=seconds, bus_monitor=False)
+def _stream(robot, plan, traj, rate_hz: float, seconds: float, log: bool = False) -> dict:
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        run = run_once(robot, plan, traj, rate_hz=rate_hz, realtime=True, max_duration_s=seconds,
+                       hold_after_s=seconds, bus_monitor=False, log_dir=f"{tmp}/session" if log else None)
     r = run.result
-    return {"rate_hz": rate_hz, "seconds": seconds, "cycles": r.cycles, "jitter_p50_us": r.jitter_us(50),
+    return {"rate_hz": rate_hz, "session_log": log, "seconds": seconds, "cycles": r.cycles, "jitter_p50_us": r.jitter_us(50),
             "jitter_p99_us": r.jitter_us(99), "jitter_max_us": float(r.lateness_us.max()),
             "busy_p50_us": float(np.percentile(r.busy_us, 50)), "busy_p99_us": float(np.percentile(r.busy_us, 99)),
             "deadline_misses": r.deadline_misses, "safety_stops": r.safety_stop_records()}
@@ -75,7 +80,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{a.skill} is not feasible on {a.robot}: {rep.reasons[0]}", file=sys.stderr)
         return 1
     traj = rep.trajectory
-    rows = [_stream(robot, plan, traj, 1000.0, a.seconds), _stream(robot, plan, traj, 500.0, a.seconds)]
+    rows = [_stream(robot, plan, traj, 1000.0, a.seconds), _stream(robot, plan, traj, 500.0, a.seconds),
+            _stream(robot, plan, traj, 500.0, a.seconds, log=True)]
     lat = _latency(robot, plan, traj, a.trials, a.seed)
     out = {"machine": f"{platform.machine()}, {os.cpu_count()} cores, {platform.python_implementation()} "
                       f"{platform.python_version()}, load avg {os.getloadavg()[0]:.1f} at start",
@@ -89,9 +95,9 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(out, indent=1))
         return 0
     print(f"hw_bridge benchmark on {out['machine']}, {sched} ({a.robot}, {a.skill}, simulated devices, virtual CAN)")
-    print(f"{'rate':>8} {'cycles':>7} {'jitter p50':>11} {'p99':>9} {'max':>9} {'busy p99':>9} {'misses':>7}")
+    print(f"{'rate':>8} {'log':>4} {'cycles':>7} {'jitter p50':>11} {'p99':>9} {'max':>9} {'busy p99':>9} {'misses':>7}")
     for r in rows:
-        print(f"{r['rate_hz']:6.0f}Hz {r['cycles']:7d} {r['jitter_p50_us']:9.1f}us {r['jitter_p99_us']:7.1f}us "
+        print(f"{r['rate_hz']:6.0f}Hz {'yes' if r['session_log'] else 'no':>4} {r['cycles']:7d} {r['jitter_p50_us']:9.1f}us {r['jitter_p99_us']:7.1f}us "
               f"{r['jitter_max_us']:7.0f}us {r['busy_p99_us']:7.0f}us {r['deadline_misses']:7d}"
               + (f"  stopped: {r['safety_stops'][0]['cause']} ({r['safety_stops'][0]['detail']})" if r["safety_stops"] else ""))
     print(f"stop latency (F/T frame over the limit -> STOP frame), {lat['measured']}/{lat['trials']} trials: "

@@ -1,17 +1,25 @@
 """Records: the flight recorder (last 2 s of cycles, dumped on every safety stop) and the session
 log (all CAN traffic through python-can's ASC writer + a JSONL of cycles).
 
+Off the control loop: the session log's writes (cycle lines, CAN frames, flight records) go
+through a queue to one writer thread, so a cycle only hands its record over; writing and
+flushing (and serializing a 2 s flight record) never stall the loop.
+
 Crash safety: a growing file is written as ``NAME.part`` with append + flush after every line
-(a crash loses at most the cycle being written) and renamed to ``NAME`` when finished; finished
-single files (flight records, the session header and summary) are written to a temporary name,
-fsynced and renamed into place, so a reader never sees half a file.
+(a crash loses the lines still queued, a few cycles at most, and the one being written) and
+renamed to ``NAME`` when finished; finished single files (flight records, the session header and
+summary) are written to a temporary name, fsynced and renamed into place, so a reader never
+sees half a file.
 """
 from __future__ import annotations
 
 import json
 import os
+import queue
 import threading
+import time
 from collections import deque
+from collections.abc import Callable
 from pathlib import Path
 
 import can
@@ -29,6 +37,44 @@ SCHEMA_VERSION = 1
 from skills.files import write_atomic  # noqa: E402  (one crash-safe writer for the project)
 
 
+class BackgroundWriter:
+    """One thread that runs queued write jobs in order (the control loop only enqueues)."""
+
+    def __init__(self, name: str = "session-log-writer"):
+        self._q: queue.SimpleQueue[Callable[[], None] | None] = queue.SimpleQueue()
+        self.error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while True:
+            job = self._q.get()
+            if job is None:
+                return
+            try:
+                job()
+            except BaseException as e:  # kept, and raised by close(): a log that failed must say so
+                if self.error is None:
+                    self.error = e
+
+    def put(self, job: Callable[[], None]) -> None:
+        self._q.put(job)
+
+    def drain(self, timeout_s: float = 5.0) -> bool:
+        """Wait until every job queued so far has run; False on timeout."""
+        done = threading.Event()
+        self._q.put(done.set)
+        return done.wait(timeout_s)
+
+    def close(self) -> None:
+        """Run every queued job, stop the thread; raise the first job's error, if any."""
+        if self._thread.is_alive():
+            self._q.put(None)
+            self._thread.join()
+        if self.error is not None:
+            raise self.error
+
+
 class FlightRecorder:
     """Ring buffer of the last ``seconds`` of cycle records (dicts)."""
 
@@ -39,39 +85,61 @@ class FlightRecorder:
     def add(self, record: dict) -> None:
         self.buffer.append(record)
 
-    def dump(self, directory: Path, cycle: int, cause: StopCause) -> Path:
-        """Write the buffer as ``flight-<cycle>-<cause label>.json`` (atomically); returns the path."""
-        directory.mkdir(parents=True, exist_ok=True)
+    def dump(self, directory: Path, cycle: int, cause: StopCause, writer: BackgroundWriter | None = None) -> Path:
+        """Write the buffer as ``flight-<cycle>-<cause label>.json`` (atomically); returns the path.
+
+        With a ``writer`` the buffer is copied now (the records themselves are not changed after
+        they are added) and written by the writer's thread; the file exists once it has run."""
         path = directory / f"flight-{cycle:07d}-{cause.label}.json"
-        write_atomic(path, json.dumps({"schema_version": SCHEMA_VERSION, "cycle": cycle, "cause": cause.label,
-                                       "cycles": list(self.buffer)}))
+        cycles = list(self.buffer)
+
+        def write() -> None:
+            directory.mkdir(parents=True, exist_ok=True)
+            # record by record: one json.dumps over the whole buffer is a single C call that holds
+            # the GIL for milliseconds, and the control loop would wait for it
+            head = json.dumps({"schema_version": SCHEMA_VERSION, "cycle": cycle, "cause": cause.label})
+            parts = []
+            for i, c in enumerate(cycles):
+                parts.append(json.dumps(c))
+                if i % 8 == 7:
+                    time.sleep(0)  # hand the GIL back to the control loop
+            write_atomic(path, head[:-1] + ', "cycles": [' + ",".join(parts) + "]}")
+
+        if writer is None:
+            write()
+        else:
+            writer.put(write)
         self.dumps.append(path)
         return path
 
 
 class _FlushingWriter(can.Listener):
-    """An ASC writer that flushes after every frame (frames come from the bus thread and the
-    control thread, hence the lock)."""
+    """An ASC writer that flushes after every frame. Frames come from the bus thread and the
+    control thread: both only queue them, and the session's writer thread writes them in order."""
 
-    def __init__(self, path: Path):
+    def __init__(self, path: Path, writer: BackgroundWriter):
         self._writer = can.ASCWriter(str(path))
+        self._bg = writer
         self._lock = threading.Lock()
         self.frames = 0
         self.closed = False
+
+    def _write(self, msg: can.Message) -> None:
+        self._writer.on_message_received(msg)
+        self._writer.file.flush()
 
     def on_message_received(self, msg: can.Message) -> None:
         with self._lock:
             if self.closed:
                 return
-            self._writer.on_message_received(msg)
-            self._writer.file.flush()
             self.frames += 1
+            self._bg.put(lambda: self._write(msg))
 
     def stop(self) -> None:
         with self._lock:
             if not self.closed:
                 self.closed = True
-                self._writer.stop()
+                self._bg.put(self._writer.stop)
 
 
 class SessionLog:
@@ -90,26 +158,36 @@ class SessionLog:
             raise FileExistsError(f"{self.dir} already holds a session log; give a new directory")
         write_atomic(self.dir / HEADER_FILE, json.dumps({"schema_version": SCHEMA_VERSION, **header}))
         self._cycles = open(self.dir / f"{CYCLES_FILE}.part", "a")
-        self.can = _FlushingWriter(self.dir / f"part-{CAN_FILE}")
+        self.writer = BackgroundWriter()
+        self.can = _FlushingWriter(self.dir / f"part-{CAN_FILE}", self.writer)
         self.lines = 0
         self.closed = False
+
+    def flush(self, timeout_s: float = 5.0) -> bool:
+        """Wait until the writer thread has written (and flushed) everything queued so far."""
+        return self.writer.drain(timeout_s)
 
     def write_file(self, name: str, obj: dict) -> None:
         """A finished JSON file in the session directory (atomic), e.g. the tare."""
         write_atomic(self.dir / name, json.dumps(obj))
 
     def write_cycle(self, record: dict) -> None:
+        """Queue one cycle's line (the record must not change after this call)."""
+        self.lines += 1
+        self.writer.put(lambda: self._write_line(record))
+
+    def _write_line(self, record: dict) -> None:
         self._cycles.write(json.dumps(record, separators=(",", ":")) + "\n")
         self._cycles.flush()
-        self.lines += 1
 
     def close(self, summary: dict) -> None:
         """Finish the files (rename the .part files) and write ``summary.json``."""
         if self.closed:
             return
         self.closed = True
-        self._cycles.close()
         self.can.stop()
+        self.writer.close()  # every queued line and frame is written before the files are finished
+        self._cycles.close()
         os.replace(self.dir / f"{CYCLES_FILE}.part", self.dir / CYCLES_FILE)
         os.replace(self.dir / f"part-{CAN_FILE}", self.dir / CAN_FILE)
         write_atomic(self.dir / SUMMARY_FILE, json.dumps(summary, indent=1))

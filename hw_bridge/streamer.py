@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import gc
 import math
+import sys
 import time
 from dataclasses import dataclass, field
 
@@ -144,9 +145,14 @@ class Streamer:
         gc_on = gc.isenabled()
         if self.cfg.pause_gc:
             gc.disable()
+        # Other threads (the session log's writer, the device simulators) hold the GIL for up to
+        # the switch interval (5 ms by default) before the loop gets it back: a tenth of the period.
+        switch = sys.getswitchinterval()
+        sys.setswitchinterval(min(switch, 0.1 * self.cfg.period_s))
         try:
             return self._run()
         finally:
+            sys.setswitchinterval(switch)
             if gc_on:
                 gc.enable()
 
@@ -209,7 +215,8 @@ class Streamer:
             if self.session is not None:
                 self.session.write_cycle(rec)
             if d.new and d.kind is StopKind.SAFETY_STOP and self.flight_dir is not None:
-                res.flight_records.append(str(self.recorder.dump(self.flight_dir, k, d.cause)))
+                writer = self.session.writer if self.session is not None else None
+                res.flight_records.append(str(self.recorder.dump(self.flight_dir, k, d.cause, writer)))
             res.decisions.append((k, d.kind, d.cause) if d.kind is not StopKind.NONE else None)
             if t >= next_hb:
                 cause = self.monitor.fault.cause if self.monitor.fault else StopCause.NONE

@@ -35,7 +35,9 @@ def test_a_crashed_session_keeps_every_flushed_cycle_and_frame(tmp_path):
     for k in range(5):
         s.write_cycle({"k": k})
         s.can.on_message_received(can.Message(arbitration_id=0x200, is_extended_id=False, data=bytes([k]), timestamp=1.0 + k))
-    # No close(): the process died. Everything written so far is on disk, under .part names.
+    # No close(): the process died. Everything the writer thread has written is on disk, under
+    # .part names (the control loop only queues its lines; the writer catches up within a cycle).
+    assert s.flush()
     lines = (tmp_path / "cycles.jsonl.part").read_text().splitlines()
     assert [json.loads(x)["k"] for x in lines] == list(range(5))
     frames = list(can.ASCReader(str(tmp_path / "part-can.asc")))
@@ -145,3 +147,41 @@ def test_replay_rejects_what_is_not_a_session(tmp_path):
     (tmp_path / "session.json").write_text(json.dumps({"schema_version": 99}))
     with pytest.raises(LogFormatError, match="schema_version 99"):
         replay(tmp_path)
+
+
+def test_the_session_log_writes_off_the_control_thread(tmp_path, monkeypatch):
+    # A stalled disk: the writer cannot write until released. The caller only queues its lines,
+    # so all 20 are handed over while none is written; close() then writes them all, in order.
+    import threading
+
+    s = SessionLog(tmp_path, {"robot": "r"})
+    real = s._write_line
+    disk = threading.Event()
+    writers = set()
+
+    def stalled_write(record):
+        writers.add(threading.current_thread().name)
+        disk.wait(10.0)
+        real(record)
+
+    monkeypatch.setattr(s, "_write_line", stalled_write)
+    for k in range(20):
+        s.write_cycle({"k": k})  # returns although the disk is stalled
+    assert (tmp_path / "cycles.jsonl.part").read_text() == ""
+    disk.set()
+    s.close({"ok": True})
+    assert writers == {"session-log-writer"}
+    lines = (tmp_path / "cycles.jsonl").read_text().splitlines()
+    assert [json.loads(x)["k"] for x in lines] == list(range(20))
+
+
+def test_a_failed_write_is_raised_when_the_session_closes(tmp_path, monkeypatch):
+    s = SessionLog(tmp_path, {"robot": "r"})
+
+    def broken(record):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(s, "_write_line", broken)
+    s.write_cycle({"k": 0})
+    with pytest.raises(OSError, match="disk full"):
+        s.close({"ok": False})
