@@ -14,7 +14,7 @@ def test_hil_with_faults_prints_the_contract_fields(tmp_path, capsys):
     for key in ("cycles", "rate_hz", "jitter_p50_us", "jitter_p99_us", "deadline_misses", "phase_stops",
                 "safety_stops", "stop_latency_ms"):
         assert key in out
-    assert [(s["fault"], s["cause"]) for s in out["safety_stops"]] == [("corrupt", "protocol"), ("force_spike", "force_limit")]
+    assert [(s["fault"], s["cause"], s["run"]) for s in out["safety_stops"]] == [("corrupt", "protocol", 0), ("force_spike", "force_limit", 1)]
     assert out["stop_latency_ms"] is not None and out["rate_hz"] == 500.0
     assert (tmp_path / "corrupt" / "summary.json").is_file()
     for r in out["runs"]:  # a log dir was given: each fault's flight record was written and is listed

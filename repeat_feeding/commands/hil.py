@@ -107,8 +107,10 @@ def run(args: argparse.Namespace) -> int:
         "cycles": sum(r["cycles"] for r in runs), "rate_hz": args.rate,
         "jitter_p50_us": max(r["jitter_p50_us"] for r in runs), "jitter_p99_us": max(r["jitter_p99_us"] for r in runs),
         "deadline_misses": sum(r["deadline_misses"] for r in runs),
-        "phase_stops": [dict(ps, fault=r["fault"]) for r in runs for ps in r["phase_stops"]],
-        "safety_stops": [dict(ss, fault=r["fault"]) for r in runs for ss in r["safety_stops"]],
+        # one entry per stop, run by run: `run` is the index into `runs`, `t_run_s` the time since
+        # that run began (`t_s` is each run's own monotonic clock and does not order across runs)
+        "phase_stops": [dict(ps, fault=r["fault"], run=i) for i, r in enumerate(runs) for ps in r["phase_stops"]],
+        "safety_stops": [dict(ss, fault=r["fault"], run=i) for i, r in enumerate(runs) for ss in r["safety_stops"]],
         "stop_latency_ms": max(lat) if lat else None,
         "wall_at_m": wall, "wrench": args.wrench,
         "wrench_played_by": None if not args.wrench else ("position" if tip_path is not None else "time"),
