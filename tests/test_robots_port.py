@@ -74,3 +74,24 @@ def test_a_converted_mesh_is_cached_and_redone_when_its_source_changes(tmp_path,
         converted_mesh(bad)
     with pytest.raises(ModelFileError, match="does not exist"):
         converted_mesh(tmp_path / "nowhere.dae")
+
+
+def test_without_a_dae_reader_the_error_names_the_mesh_and_the_fix(tmp_path, monkeypatch):
+    import shutil
+
+    import pytest
+    import trimesh
+
+    from robots.errors import ModelFileError
+    from robots.model import converted_mesh, example_robot_data_root
+
+    monkeypatch.setenv("REPEAT_FEEDING_CACHE", str(tmp_path / "cache"))
+    src = tmp_path / "base.dae"
+    shutil.copy(example_robot_data_root() / "kinova_description" / "meshes" / "ring_big.dae", src)
+
+    def no_collada(*a, **k):
+        raise ImportError("No module named 'collada'", name="collada")
+
+    monkeypatch.setattr(trimesh, "load", no_collada)
+    with pytest.raises(ModelFileError, match=r"base\.dae: trimesh needs collada .*pip install pycollada"):
+        converted_mesh(src)
