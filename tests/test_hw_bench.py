@@ -8,7 +8,8 @@ from hw_bridge.bench import main
 def test_bench_short_run_reports_jitter_misses_and_stop_latency(capsys):
     assert main(["--seconds", "0.3", "--trials", "2", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert [r["rate_hz"] for r in out["streaming"]] == [1000.0, 500.0]
+    # 1 kHz, 500 Hz, and 500 Hz again writing a session log (side by side with the run without)
+    assert [(r["rate_hz"], r["session_log"]) for r in out["streaming"]] == [(1000.0, False), (500.0, False), (500.0, True)]
     for r in out["streaming"]:
         assert r["cycles"] > 0
         for k in ("jitter_p50_us", "jitter_p99_us", "jitter_max_us", "deadline_misses"):
@@ -22,3 +23,4 @@ def test_bench_table(capsys):
     assert main(["--seconds", "0.2", "--trials", "1"]) == 0
     text = capsys.readouterr().out
     assert "jitter p50" in text and "stop latency" in text and "targets:" in text
+    assert " yes " in text and " no " in text  # the log column
