@@ -18,6 +18,12 @@ import numpy as np
 
 from skills import FOOD_CLASSES
 
+#: A feature vector whose scaled squared distance to every prototype exceeds this is no food of
+#: the ten classes ("unknown"): the chi-square 99.9 % point for 4 degrees of freedom, i.e. a
+#: food that far from every class is one in a thousand under the spread FEATURE_SCALE models.
+#: (Items of the synthetic plates lie within 1.1 of their class; of the real development
+#: frames' toy foods three quarters lie beyond it.)
+UNKNOWN_D2 = 18.5
 #: Feature scales (L*, a*, b*, texture RMS in L* units): differences of this size count as one
 #: standard deviation. Lab channels ~5 units: the spread of one food's mean colour under the
 #: renderer's shading and sensor noise; texture ~1.5 L* units.
@@ -76,6 +82,18 @@ class Prototypes:
         w = np.exp(-0.5 * (d - d.min()))
         k = int(np.argmin(d))
         return self.labels[k], float(w[k] / w.sum()), d
+
+    def label(self, f: np.ndarray) -> tuple[str, float]:
+        """:meth:`classify`, but a feature vector farther than :data:`UNKNOWN_D2` from every
+        prototype is ``skills.UNKNOWN_FOOD``, with a low confidence (at most 0.5, falling with
+        the distance) -> (label, confidence)."""
+        from skills import UNKNOWN_FOOD
+
+        label, conf, d = self.classify(f)
+        dmin = float(d.min())
+        if dmin > UNKNOWN_D2:
+            return UNKNOWN_FOOD, 0.5 * UNKNOWN_D2 / dmin
+        return label, conf
 
     @classmethod
     def from_samples(cls, samples) -> Prototypes:

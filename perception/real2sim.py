@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from skills import FOOD_CLASSES, FoodItem, Plate
+from skills import FOOD_CLASSES, UNKNOWN_FOOD, FoodItem, Plate
 
 from . import classifiers
 from .content import ItemContent, QualityFlags, SceneContent
@@ -66,6 +66,17 @@ def _fill_holes(depth: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, int]:
     return out, n
 
 
+#: The mpm preset an unknown food is simulated as, when it is in a simulated scene at all (as a
+#: bystander of an item that is: its particles make the wall it is). Provisional: a firm, elastic
+#: food, so that it stands as an obstacle; nothing is known about its real material.
+UNKNOWN_STAND_IN_PRESET = "tofu"
+
+
+def preset_of(label: str) -> str:
+    """The mpm.foods preset of an instance's label (:data:`UNKNOWN_STAND_IN_PRESET` for unknown)."""
+    return UNKNOWN_STAND_IN_PRESET if label == UNKNOWN_FOOD else label
+
+
 @dataclass(frozen=True)
 class Real2SimConfig:
     """Knobs of :func:`real2sim`.
@@ -94,7 +105,8 @@ def real2sim(observation: Observation, instances: list[Instance], plate: Plate |
     Args:
         observation: the RGB-D frame (camera_pose in the plate frame).
         instances: masks with food-class labels (perception.segment or an adapter); labels that
-            are not skills.FOOD_CLASSES raise.
+            are neither skills.FOOD_CLASSES nor skills.UNKNOWN_FOOD raise. An unknown item gets
+            its geometry like any other, and particles of :data:`UNKNOWN_STAND_IN_PRESET`.
         plate: the plate (radius for the environment classifier); default skills.Plate().
         config: :class:`Real2SimConfig`; keyword overrides (e.g. ``dx_m=0.003``) replace its fields.
     Returns:
@@ -121,8 +133,8 @@ def real2sim(observation: Observation, instances: list[Instance], plate: Plate |
         item = _food_item(k, inst, fp, grid, heights[k], vols[k], c, cfg)
         pos, cols_rgb, pvol, mesh = _particles(inst, fp, grid, rgb, cfg, rng) if cfg.make_particles else (
             np.zeros((0, 3)), np.zeros((0, 3)), 0.0, None)
-        out.append(ItemContent(item, inst.label, pos, cols_rgb, pvol, mesh, fp.cells, fp.heights_m, fp.quality,
-                               float(inst.confidence)))
+        out.append(ItemContent(item, preset_of(inst.label), pos, cols_rgb, pvol, mesh, fp.cells, fp.heights_m,
+                               fp.quality, float(inst.confidence)))
     return SceneContent(tuple(out), plate, grid, float(cfg.dx_m))
 
 
@@ -138,8 +150,9 @@ def _config(config: Real2SimConfig | None, overrides: dict) -> Real2SimConfig:
 
 def _check_instances(obs: Observation, instances: list[Instance]) -> None:
     for k, inst in enumerate(instances):
-        if inst.label not in FOOD_CLASSES:
-            raise Real2SimError(f"instance {k} has label {inst.label!r}, not a food class; allowed: {', '.join(FOOD_CLASSES)}")
+        if inst.label not in FOOD_CLASSES and inst.label != UNKNOWN_FOOD:
+            raise Real2SimError(f"instance {k} has label {inst.label!r}, not a food class; allowed: {', '.join(FOOD_CLASSES)}, "
+                                f"or {UNKNOWN_FOOD!r}")
         if inst.mask.shape != (obs.height, obs.width):
             raise Real2SimError(f"instance {k} mask is {inst.mask.shape}, the image is {(obs.height, obs.width)}")
         if not inst.mask.any():
@@ -249,7 +262,7 @@ def _particles(inst: Instance, fp: _Footprint, grid: PlateGrid, rgb: np.ndarray,
     r0, r1, c0, c1 = rows.min(), rows.max() + 1, cols.min(), cols.max() + 1
     origin = (-grid.half_m + c0 * cell, -grid.half_m + r0 * cell)
     mesh = heightfield_mesh(fp.heights_m[r0:r1, c0:c1], fp.cells[r0:r1, c0:c1], origin, cell)
-    ppc = cfg.particles_per_cell or mpm.foods.get(inst.label).particles_per_cell
+    ppc = cfg.particles_per_cell or mpm.foods.get(preset_of(inst.label)).particles_per_cell
     spacing = cfg.dx_m / ppc ** (1.0 / 3.0)
     pos = sample_particles(mesh, spacing, rng)
     pi, pj, _ = grid.index(pos[:, :2])

@@ -264,7 +264,7 @@ def segment(obs: Observation, config: SegmentConfig | None = None) -> list[Insta
 
         for m in _split_by_colour(comp, pix_d, max(1, cfg.min_area_px), union_distance, labimg):
             f = features(obs.rgb, m & obs.valid if (m & obs.valid).any() else m, labimg, hp)
-            label, conf, _ = protos.classify(f)
+            label, conf = protos.label(f)
             out.append(Instance(m, label, conf))
     out = _absorb_patches(out)
     out.sort(key=lambda i: -i.area_px)

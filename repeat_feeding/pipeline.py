@@ -18,7 +18,7 @@ import numpy as np
 
 import robots
 from robots.validation_cases import plan_skill
-from skills import FoodItem, Plate, SkillKind, SkillPlan
+from skills import UNKNOWN_FOOD, FoodItem, Plate, SkillKind, SkillPlan
 
 from .decision import ACQUISITION_ACTIONS, PRE_ACQUISITION_ACTIONS, Candidate, Decision, decide
 from .quality import Quality
@@ -95,6 +95,7 @@ class PlateResult:
     timings_s: dict[str, float]
     messages: list[str] = field(default_factory=list)
     camera: dict = field(default_factory=dict)  # which camera pose was used, and where it came from
+    unknown_items: list[FoodItem] = field(default_factory=list)  # foods outside the ten classes, not planned
 
     def to_dict(self) -> dict:
         out_items = []
@@ -130,6 +131,7 @@ class PlateResult:
         return {"schema_version": PLAN_SCHEMA_VERSION, "type": "REPeatPlan", "robot": self.config.robot,
                 "predictor": self.predictor, "threshold": self.config.threshold, "quality": self.config.quality,
                 "arch": self.config.arch, "plate": self.plate.to_dict(), "camera": self.camera, "items": out_items,
+                "unknown_items": [it.to_dict() for it in self.unknown_items],
                 "timings_s": self.timings_s, "messages": self.messages}
 
 
@@ -206,16 +208,25 @@ def run_plate(observation, config: LoopConfig, plate: Plate | None = None,
     items = list(content.food_items)
     crops = np.stack([crop_item(observation.rgb, inst.mask) for inst in instances])
     timer.add("real2sim_items", time.perf_counter() - t)
+    # A food outside the ten classes has no skills' parameters, no success model and no
+    # material: it is not planned, but it stays on the plate as a neighbour (a wall) of the others.
+    known = [k for k, it in enumerate(items) if it.food_class != UNKNOWN_FOOD]
+    messages = [f"item {k}: a food outside the ten classes (unknown; class confidence {instances[k].confidence:.2f}, "
+                f"{it.volume_m3 * 1e6:.1f} cm3 at ({1e3 * it.xy[0]:.0f}, {1e3 * it.xy[1]:.0f}) mm): not planned; "
+                "it counts as a neighbour of the others" for k, it in enumerate(items) if it.food_class == UNKNOWN_FOOD]
+    for m in messages:
+        say(m)
 
     t = time.perf_counter()
     predictor = make_predictor(config.checkpoint)
-    direct = predictor.predict(items, crops)
+    direct = dict(zip(known, predictor.predict([items[k] for k in known], crops[known]), strict=True)) if known else {}
     timer.add("predict", time.perf_counter() - t)
-    say(f"predicted {len(items)} items with {predictor.description}")
+    say(f"predicted {len(known)} items with {predictor.description}")
 
     full_content = None  # particles are reconstructed only if some item needs simulation
     results = []
-    for i, item in enumerate(items):
+    for i in known:
+        item = items[i]
         res = ItemResult(item, Decision(direct[i], ()))
 
         def validate_skill(skill: str, after: str | None, _res=res, _item=item, _i=i) -> str | None:
@@ -244,7 +255,8 @@ def run_plate(observation, config: LoopConfig, plate: Plate | None = None,
 
         res.decision = decide(direct[i], simulate, validate_skill, config.threshold, config.candidates)
         results.append(res)
-    return PlateResult(config, predictor.description, plate, results, timer.t, camera=camera_record(observation))
+    return PlateResult(config, predictor.description, plate, results, timer.t, messages, camera_record(observation),
+                       [items[k] for k in range(len(items)) if k not in direct])
 
 
 class ReobserveFailure(enum.StrEnum):

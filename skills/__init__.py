@@ -5,7 +5,7 @@ Pure geometry on numpy: this package imports no simulator, robot or device.
 from .acquisition import Scoop, Skewer, Twirl
 from .base import Skill, SkillKind
 from .errors import ParameterError, PlanFormatError, SkillError, UnknownSkillError
-from .food import ENVIRONMENTS, FOOD_CLASSES, FoodItem, Plate
+from .food import ENVIRONMENTS, FOOD_CLASSES, UNKNOWN_FOOD, FoodItem, Plate
 from .plan import PLAN_SCHEMA_VERSION, Phase, PlanSample, SkillPlan
 from .pre_acquisition import Cut, Flip, Push, PushNegX, PushNegY, PushPosX, PushPosY
 from .registry import ACQUISITION, PRE_ACQUISITION, available, get
@@ -15,6 +15,7 @@ __all__ = [
     "Scoop", "Skewer", "Skill", "SkillKind", "Twirl", "available", "get",
     "ENVIRONMENTS",
     "FOOD_CLASSES",
+    "UNKNOWN_FOOD",
     "FoodItem",
     "ParameterError",
     "Phase",

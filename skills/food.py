@@ -31,6 +31,11 @@ FOOD_CLASSES: tuple[str, ...] = (
     "mac_and_cheese",
 )
 
+#: The class of a food perception sees but cannot place among :data:`FOOD_CLASSES` (a real plate
+#: holds foods the ten classes do not cover). Such an item has a mask and geometry but no
+#: skills, predictions or simulation preset of its own; the REPeat loop does not plan it.
+UNKNOWN_FOOD = "unknown"
+
 Environment = Literal["isolated", "wall"]
 Resting = Literal["flat", "on_side"]
 ENVIRONMENTS: tuple[str, ...] = ("isolated", "wall")
@@ -115,7 +120,7 @@ class FoodItem:
     """One food item on the plate, as perception derives it from its mask and depth.
 
     Attributes:
-        food_class: one of :data:`FOOD_CLASSES`.
+        food_class: one of :data:`FOOD_CLASSES`, or :data:`UNKNOWN_FOOD`.
         centroid_m: (x, y, z) of the item's footprint centre in the plate frame, m; z is the
             plate surface under the item (0 for a flat plate).
         major_axis_rad: angle of the footprint's long side from the plate x axis, rad,
@@ -142,9 +147,10 @@ class FoodItem:
     item_id: int = 0
 
     def __post_init__(self) -> None:
-        if self.food_class not in FOOD_CLASSES:
+        if self.food_class not in FOOD_CLASSES and self.food_class != UNKNOWN_FOOD:
             raise ParameterError(
-                f"FoodItem.food_class = {self.food_class!r} is not a known food; allowed: {', '.join(FOOD_CLASSES)}"
+                f"FoodItem.food_class = {self.food_class!r} is not a known food; allowed: {', '.join(FOOD_CLASSES)}, "
+                f"or {UNKNOWN_FOOD!r}"
             )
         c = tuple(_finite("FoodItem.centroid_m", v) for v in self.centroid_m)
         if len(c) == 2:

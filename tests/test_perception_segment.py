@@ -116,3 +116,25 @@ def test_a_patch_set_into_an_item_of_its_food_joins_it():
                            Instance(crumb, "tofu"), Instance(other, "jello")])
     assert sorted((i.label, i.area_px) for i in out) == sorted(
         [("tofu", int((block | patch | crumb).sum())), ("tofu", int(piece.sum())), ("jello", int(other.sum()))])
+
+
+def _with_a_blue_item():
+    # a tofu block and a box painted a saturated blue no food of the ten classes has
+    obs, masks = analytic_plate([Box("tofu", (0.0, -0.03), (0.04, 0.025), 0.02, 0.4), Box("tofu", (0.0, 0.04), (0.03, 0.03), 0.015)],
+                                320, 240)
+    rgb = obs.rgb.copy()
+    rgb[masks[1]] = (30, 70, 220)
+    return Observation(rgb, obs.depth, obs.K, obs.camera_pose), masks
+
+
+def test_a_food_outside_the_ten_classes_is_unknown_with_a_low_confidence():
+    from skills import UNKNOWN_FOOD
+
+    obs, masks = _with_a_blue_item()
+    inst = segment(obs)
+    assert len(inst) == 2
+    by_place = {int(np.argmax([(i.mask & m).sum() for m in masks])): i for i in inst}
+    assert by_place[0].label == "tofu"
+    assert by_place[1].label == UNKNOWN_FOOD and by_place[1].confidence < 0.5
+    iou = (by_place[1].mask & masks[1]).sum() / (by_place[1].mask | masks[1]).sum()
+    assert iou > 0.8  # its mask and geometry are kept

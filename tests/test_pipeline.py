@@ -195,3 +195,25 @@ def test_a_crumb_torn_off_the_target_is_not_taken_for_a_bite(monkeypatch):
     for r in [r for r in res.items if r.decision.simulated]:
         again = r.outcome_items["push_pos_x"]
         assert again.volume_m3 > 0.5 * r.item.volume_m3  # the item, not the crumb
+
+
+def test_a_food_outside_the_ten_classes_is_not_planned_and_the_plan_says_so(tmp_path):
+    from perception.real2sim import UNKNOWN_STAND_IN_PRESET, real2sim
+    from perception.synthetic import Box, analytic_plate
+    from skills import UNKNOWN_FOOD
+
+    obs, masks = analytic_plate([Box("tofu", (0.0, -0.03), (0.04, 0.025), 0.02, 0.4), Box("tofu", (0.0, 0.04), (0.03, 0.03), 0.015)],
+                                320, 240)
+    rgb = obs.rgb.copy()
+    rgb[masks[1]] = (30, 70, 220)  # a blue no food of the ten classes has
+    obs = perception.Observation(rgb, obs.depth, obs.K, obs.camera_pose)
+    # Real2Sim gives the unknown item its geometry, and particles of the stand-in preset
+    content = real2sim(obs, perception.segment(obs), dx_m=0.006, particles_per_cell=2.0)
+    unknown = [c for c in content.items if c.item.food_class == UNKNOWN_FOOD]
+    assert len(unknown) == 1 and unknown[0].preset == UNKNOWN_STAND_IN_PRESET and len(unknown[0].positions_m) > 0
+    assert unknown[0].item.volume_m3 > 5e-6
+    res = run_plate(obs, LoopConfig(threshold=0.05, arch="cpu"))
+    assert [r.item.food_class for r in res.items] == ["tofu"]
+    assert any("outside the ten classes" in m and "not planned" in m for m in res.messages)
+    d = json.loads(json.dumps(res.to_dict()))
+    assert [u["food_class"] for u in d["unknown_items"]] == [UNKNOWN_FOOD]
