@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import CameraFileError, DepthUnitError, ObservationError, PlateNotFoundError
-from .plate_frame import PlateFrame, plate_frame_from_depth
+from .plate_frame import PlateFrame, pixel_rays, plate_frame_from_depth
 
 #: Valid depth of a RealSense D435 as FLAIR filters it: 50-1000 mm (reference/flair_skills.md).
 D435_MIN_DEPTH_M = 0.05
@@ -188,9 +188,7 @@ class Observation:
     # -- geometry --------------------------------------------------------------------------
     def rays_camera(self) -> np.ndarray:
         """(H, W, 3) camera-frame ray directions scaled to unit optical-axis component."""
-        v, u = np.mgrid[0:self.height, 0:self.width].astype(np.float64)
-        x = (u - self.cx - self.K[0, 1] * (v - self.cy) / self.fy) / self.fx
-        return np.stack([x, (v - self.cy) / self.fy, np.ones_like(u)], -1)
+        return pixel_rays(self.K, self.height, self.width)
 
     def points_camera(self, depth: np.ndarray | None = None) -> np.ndarray:
         """(H, W, 3) camera-frame points, m (rows where depth is 0 are the optical centre)."""

@@ -145,7 +145,9 @@ class _Circle:
     rim_m: float = 0.0  # height of the outline above the plane, m
 
 
-def _rays(K: np.ndarray, h: int, w: int) -> np.ndarray:
+def pixel_rays(K: np.ndarray, h: int, w: int) -> np.ndarray:
+    """(h, w, 3) camera-frame ray of every pixel of a pinhole camera K (3, 3), scaled to a unit
+    optical-axis component (so a ray times the pixel's depth is its point)."""
     v, u = np.mgrid[0:h, 0:w].astype(np.float64)
     x = (u - K[0, 2] - K[0, 1] * (v - K[1, 2]) / K[1, 1]) / K[0, 0]
     return np.stack([x, (v - K[1, 2]) / K[1, 1], np.ones_like(u)], -1)
@@ -325,7 +327,7 @@ def plate_frame_from_depth(depth_m: np.ndarray, K: np.ndarray, seed: int = 0) ->
     valid = depth > 0
     if valid.mean() < 0.05:
         raise PlateNotFoundError(f"no plate in view: only {valid.mean():.0%} of the pixels have depth")
-    rays = _rays(K, h, w)
+    rays = pixel_rays(K, h, w)
     points = rays * depth[..., None]
     rng = np.random.default_rng(seed)
     s = 4
