@@ -226,6 +226,38 @@ def _circle(xy: np.ndarray, inside: np.ndarray, rng: np.random.Generator, hyps: 
     return c, rad, coverage
 
 
+def _plane_basis(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit vectors spanning the plane of normal n (3,): the 2-D coordinates circles are fitted in."""
+    e1 = np.cross(n, [0.0, 1.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    return e1, np.cross(n, e1)
+
+
+def _outline_pixels(region: np.ndarray, rng: np.random.Generator,
+                    valid: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray] | None:
+    """A region's outline pixels (off the image border; with depth, where ``valid`` is given) and
+    a sample of its inside pixels, each at most 1500, as (N, 2) [u, v]; None when the outline
+    has fewer than 20 pixels."""
+    import cv2
+
+    h, w = region.shape
+    contours, _ = cv2.findContours(region, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    edge = np.concatenate([c[:, 0] for c in contours])[::2]
+    edge = edge[(edge[:, 0] > 2) & (edge[:, 0] < w - 3) & (edge[:, 1] > 2) & (edge[:, 1] < h - 3)]
+    if valid is not None:
+        edge = edge[valid[edge[:, 1], edge[:, 0]]]
+    if len(edge) < 20:
+        return None
+    coarse = region[::4, ::4] if valid is None else region[::4, ::4] & valid[::4, ::4]
+    vv, uu = np.nonzero(coarse)
+    inside = np.stack([uu * 4, vv * 4], 1)
+    if len(inside) > 1500:
+        inside = inside[rng.choice(len(inside), 1500, replace=False)]
+    if len(edge) > 1500:
+        edge = edge[rng.choice(len(edge), 1500, replace=False)]
+    return edge, inside
+
+
 def _circles_on(plane: _Plane, rays: np.ndarray, points: np.ndarray, valid: np.ndarray,
                 rng: np.random.Generator) -> list[_Circle]:
     import cv2
@@ -235,9 +267,7 @@ def _circles_on(plane: _Plane, rays: np.ndarray, points: np.ndarray, valid: np.n
     inl = valid & (np.abs(points @ n + d) < 1.3 * PLANE_INLIER_M)
     closed = cv2.morphologyEx(inl.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((5, 5), np.uint8))
     num, lab, stats, _ = cv2.connectedComponentsWithStats(closed, connectivity=8)
-    e1 = np.cross(n, [0.0, 1.0, 0.0])
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(n, e1)
+    e1, e2 = _plane_basis(n)
 
     def on_plane(px: np.ndarray) -> np.ndarray:  # (N, 2) [u, v] -> (N, 2) plane coordinates
         r = rays[px[:, 1], px[:, 0]]
@@ -248,25 +278,15 @@ def _circles_on(plane: _Plane, rays: np.ndarray, points: np.ndarray, valid: np.n
     for k in range(1, num):
         if stats[k, cv2.CC_STAT_AREA] < MIN_REGION_SHARE * h * w:
             continue
-        region = (lab == k).astype(np.uint8)
-        contours, _ = cv2.findContours(region, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-        edge = np.concatenate([c[:, 0] for c in contours])[::2]
-        edge = edge[(edge[:, 0] > 2) & (edge[:, 0] < w - 3) & (edge[:, 1] > 2) & (edge[:, 1] < h - 3)]
-        if len(edge) < 20:
+        px = _outline_pixels((lab == k).astype(np.uint8), rng)
+        if px is None:
             continue
-        vv, uu = np.nonzero(region[::4, ::4])
-        inside = np.stack([uu * 4, vv * 4], 1)
-        if len(inside) > 1500:
-            inside = inside[rng.choice(len(inside), 1500, replace=False)]
-        if len(edge) > 1500:
-            edge = edge[rng.choice(len(edge), 1500, replace=False)]
-        fit = _circle(on_plane(edge), on_plane(inside), rng)
+        fit = _circle(on_plane(px[0]), on_plane(px[1]), rng)
         if fit is None:
             continue
         c, rad, coverage = fit
         centre = -d * n + c[0] * e1 + c[1] * e2
-        centre = centre - (centre @ n + d) * n
-        out.append(_Circle(plane, centre, rad, coverage))
+        out.append(_Circle(plane, centre - (centre @ n + d) * n, rad, coverage))
     return out
 
 
@@ -283,28 +303,16 @@ def _outline_circles(table: _Plane, points: np.ndarray, valid: np.ndarray,
     region = cv2.morphologyEx(region.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((9, 9), np.uint8))
     region = cv2.morphologyEx(region, cv2.MORPH_OPEN, np.ones((7, 7), np.uint8))
     num, lab, stats, _ = cv2.connectedComponentsWithStats(region, connectivity=8)
-    e1 = np.cross(n, [0.0, 1.0, 0.0])
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(n, e1)
+    e1, e2 = _plane_basis(n)
     out = []
     for k in range(1, num):
         if stats[k, cv2.CC_STAT_AREA] < 2 * MIN_REGION_SHARE * h * w:
             continue
-        comp = (lab == k).astype(np.uint8)
-        contours, _ = cv2.findContours(comp, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-        edge = np.concatenate([c[:, 0] for c in contours])[::2]
-        edge = edge[(edge[:, 0] > 2) & (edge[:, 0] < w - 3) & (edge[:, 1] > 2) & (edge[:, 1] < h - 3)]
-        edge = edge[valid[edge[:, 1], edge[:, 0]]]
-        if len(edge) < 20:
+        px = _outline_pixels((lab == k).astype(np.uint8), rng, valid)
+        if px is None:
             continue
-        vv, uu = np.nonzero(comp[::4, ::4] & valid[::4, ::4])
-        inside = np.stack([uu * 4, vv * 4], 1)
-        if len(inside) > 1500:
-            inside = inside[rng.choice(len(inside), 1500, replace=False)]
-        if len(edge) > 1500:
-            edge = edge[rng.choice(len(edge), 1500, replace=False)]
         # each outline pixel's own point, dropped onto the table plane along its normal
-        E, I = points[edge[:, 1], edge[:, 0]], points[inside[:, 1], inside[:, 0]]
+        E, I = points[px[0][:, 1], px[0][:, 0]], points[px[1][:, 1], px[1][:, 0]]
         fit = _circle(np.stack([E @ e1, E @ e2], 1), np.stack([I @ e1, I @ e2], 1), rng, max_spill=OUTLINE_MAX_SPILL)
         if fit is None:
             continue
