@@ -53,10 +53,10 @@ def outcome_instances(item_map: np.ndarray, labels: tuple[str, ...] | list[str],
     return [inst[i] for i in order], np.array([owner[i] for i in order], dtype=np.int64)
 
 
-def instance_volumes(instances: list[Instance], points_m: np.ndarray, particle_volume_m3: float, K: np.ndarray,
-                     T_plate_camera: np.ndarray) -> np.ndarray:
-    """The simulated volume under each instance: the particles of ``points_m`` (N, 3), plate
-    frame, m, whose image falls inside the instance's mask, times ``particle_volume_m3``.
+def instance_volumes(instances: list[Instance], points_m: np.ndarray, particle_volume_m3: float, camera) -> np.ndarray:
+    """The simulated volume under each instance: the particles of ``points_m`` (N, 3), in the
+    camera's scene frame, m, whose image through ``camera`` (the ``mpm.Camera`` the outcome was
+    rendered from) falls inside the instance's mask, times ``particle_volume_m3``.
 
     A render's splats make a crumb of a few particles look larger than it is (perception's
     volume of a 7-particle, 0.75 cm^3 crumb: 2.5 cm^3); the simulation knows how much food is there.
@@ -66,12 +66,11 @@ def instance_volumes(instances: list[Instance], points_m: np.ndarray, particle_v
     """
     if not instances:
         return np.zeros(0)
-    T = np.asarray(T_plate_camera, dtype=float)
-    pc = (np.asarray(points_m, dtype=float) - T[:3, 3]) @ T[:3, :3]  # plate -> camera frame
     h, w = instances[0].mask.shape
-    front = pc[:, 2] > 1e-6
-    u = np.round(K[0, 0] * pc[front, 0] / pc[front, 2] + K[0, 2]).astype(np.int64)
-    v = np.round(K[1, 1] * pc[front, 1] / pc[front, 2] + K[1, 2]).astype(np.int64)
+    u, v, z = camera.project(np.asarray(points_m, dtype=float))
+    front = z > 1e-6
+    u = np.round(u[front]).astype(np.int64)
+    v = np.round(v[front]).astype(np.int64)
     inb = (u >= 0) & (u < w) & (v >= 0) & (v < h)
     u, v = u[inb], v[inb]
     return np.array([float(np.count_nonzero(i.mask[v, u])) * particle_volume_m3 for i in instances])

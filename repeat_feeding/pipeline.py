@@ -391,7 +391,7 @@ def _simulate_item(observation, content, index: int, actions, plate: Plate, conf
         inst, owner = outcome_instances(o.item_map, [s.item.food_class for s in sim_items], on_plate)
         # a crumb is no bite: the simulated volume under an instance, not its splats' footprint
         vol = instance_volumes(inst, o.positions_m[o.item_slices[index]], float(sim_items[index].particle_volume_m3 or 0.0),
-                               observation.K, seen_obs.T_plate_camera)
+                               camera)
         return reobserve(seen_obs, item.food_class, target, plate, predictor, instances=inst,
                          is_item=(owner == index) & (vol >= BITE_MIN_M3))
 
