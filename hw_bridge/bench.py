@@ -11,11 +11,20 @@
    random time; the latency is from the over-threshold F/T frame on the bus to the bridge's STOP
    frame on the bus (timestamps of a passive node on the same virtual bus); then the same with
    the Net F/T, from the client's receipt of the over-threshold record to the STOP frame.
+
+The simulated devices run in a process of their own (``--devices process``, the default; CAN
+over a UDP bus between the processes) or as threads of the bridge's process (``--devices
+thread``). Every row also says where a cycle's time goes (F/T request and reply, decision,
+setpoints, records, heartbeat). The report names the load average at the start, the scheduler
+(``--rt-priority P`` for SCHED_FIFO, which needs CAP_SYS_NICE or root) and the pinning
+(``--pin-cpu N``; or ``taskset -c N python -m hw_bridge.bench``); ``--busy-core`` keeps one core
+busy with another process meanwhile. The targets are judged over the repeats (see :func:`judge`).
 """
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import platform
 import sys
@@ -24,39 +33,81 @@ import numpy as np
 
 from .backends import FtBackend, UtensilBackend
 from .hil import prepare, run_once
+from .sim.wrench import no_wrench
+from .streamer import Stage
 
-TARGET_P99_JITTER_US_500HZ = 200.0
+TARGET_P99_JITTER_US_500HZ = 200.0  # idle, in at least 80 % of the repeats
+TARGET_P99_JITTER_US_500HZ_ALL = 500.0  # in every repeat, idle or with a core kept busy
+TARGET_MISSES_PER_10K_1KHZ = 10.0  # in at least 80 % of the repeats
+TARGET_P99_BUSY_US_500HZ = 300.0  # the bridge's own work per cycle, every repeat
 TARGET_P99_STOP_LATENCY_MS = 2.0
 
 
+def judge(repeats: list[list[dict]], stop_latency_p99_ms: float, busy_core: bool) -> dict:
+    """Each target of issue 17 against the repeats (rows: 1 kHz first, then 500 Hz): True / False
+    per target. Idle: 500 Hz p99 jitter <= 200 us in 80 % of the runs and <= 500 us in all;
+    with a core kept busy only the 500 us bound applies; 1 kHz at most 10 deadline misses per
+    10,000 cycles in 80 % of the runs; the 500 Hz bridge work p99 <= 300 us in every run; no
+    run of the 500 Hz row ended in a safety stop; stop latency p99 <= 2 ms."""
+    n = len(repeats)
+    need = math.ceil(0.8 * n - 1e-9)
+    r500 = [rr[1] for rr in repeats]
+    r1k = [rr[0] for rr in repeats]
+    out = {
+        "jitter_500hz_all_runs": all(r["jitter_p99_us"] <= TARGET_P99_JITTER_US_500HZ_ALL for r in r500),
+        "misses_1khz": sum(r["deadline_misses"] * 1e4 / max(r["cycles"], 1) <= TARGET_MISSES_PER_10K_1KHZ
+                           for r in r1k) >= need,
+        "busy_500hz": all(r["busy_p99_us"] <= TARGET_P99_BUSY_US_500HZ for r in r500),
+        "no_safety_stop_500hz": not any(r["safety_stops"] for r in r500),
+        "stop_latency": bool(stop_latency_p99_ms <= TARGET_P99_STOP_LATENCY_MS),
+    }
+    if not busy_core:
+        out["jitter_500hz_most_runs"] = sum(r["jitter_p99_us"] <= TARGET_P99_JITTER_US_500HZ for r in r500) >= need
+    return out
+
+
 def _stream(robot, plan, traj, rate_hz: float, seconds: float, log: bool = False,
-            ft: FtBackend = FtBackend.ATI_CAN, utensil: UtensilBackend = UtensilBackend.ODRIVE) -> dict:
+            ft: FtBackend = FtBackend.ATI_CAN, utensil: UtensilBackend = UtensilBackend.ODRIVE,
+            devices: str = "process") -> dict:
     import tempfile
 
+    in_process = devices == "thread" or utensil is UtensilBackend.DYNAMIXEL
     with tempfile.TemporaryDirectory() as tmp:
         run = run_once(robot, plan, traj, rate_hz=rate_hz, realtime=True, max_duration_s=seconds,
                        hold_after_s=seconds, bus_monitor=False, log_dir=f"{tmp}/session" if log else None,
-                       ft_backend=ft, utensil_backend=utensil)
+                       ft_backend=ft, utensil_backend=utensil, device_process=not in_process)
     r = run.result
-    return {"rate_hz": rate_hz, "ft": ft.value, "utensil": utensil.value, "session_log": log, "seconds": seconds, "cycles": r.cycles,
+    return {"rate_hz": rate_hz, "ft": ft.value, "utensil": utensil.value, "session_log": log,
+            "devices": "thread" if in_process else "process", "seconds": seconds, "cycles": r.cycles,
             "jitter_p50_us": r.jitter_us(50),
             "jitter_p99_us": r.jitter_us(99), "jitter_max_us": float(r.lateness_us.max()),
             "busy_p50_us": float(np.percentile(r.busy_us, 50)), "busy_p99_us": float(np.percentile(r.busy_us, 99)),
+            "stage_p50_us": {st.name.lower(): float(np.percentile(r.stage_us[:, st], 50)) for st in Stage},
+            "stage_p99_us": {st.name.lower(): float(np.percentile(r.stage_us[:, st], 99)) for st in Stage},
             "deadline_misses": r.deadline_misses, "safety_stops": r.safety_stop_records()}
 
 
-def _latency(robot, plan, traj, trials: int, seed: int, ft: FtBackend = FtBackend.ATI_CAN) -> dict:
+def _latency(robot, plan, traj, trials: int, seed: int, ft: FtBackend = FtBackend.ATI_CAN,
+             devices: str = "process") -> dict:
     rng = np.random.default_rng(seed)
-    zero = lambda t: np.zeros(6)  # noqa: E731  (no contact needed: the spike is the load)
+    zero = no_wrench  # no contact needed: the spike is the load
     lat = []
     for _ in range(trials):
         run = run_once(robot, plan, traj, fault="force_spike", fault_at_s=float(rng.uniform(0.03, 0.08)),
-                       rate_hz=1000.0, realtime=True, ft_source=zero, max_duration_s=0.3, ft_backend=ft)
+                       rate_hz=1000.0, realtime=True, ft_source=zero, max_duration_s=0.3, ft_backend=ft,
+                       device_process=devices == "process")
         if run.stop_latency_ms is not None:
             lat.append(run.stop_latency_ms)
     a = np.array(lat) if lat else np.array([np.nan])
     return {"ft": ft.value, "trials": trials, "measured": len(lat), "stop_latency_p50_ms": float(np.percentile(a, 50)),
             "stop_latency_p99_ms": float(np.percentile(a, 99)), "stop_latency_max_ms": float(np.max(a))}
+
+
+def _start_busy_core():
+    """Another process that keeps one core busy (a Python loop that never sleeps)."""
+    import subprocess
+
+    return subprocess.Popen([sys.executable, "-c", "while True: pass"])
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -71,6 +122,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--rt-priority", type=int, default=0, metavar="P",
                     help="run under SCHED_FIFO priority P (1..99; its threads inherit it); 0 = the normal scheduler")
+    ap.add_argument("--pin-cpu", type=int, default=None, metavar="CPU",
+                    help="pin the bridge's process to this CPU (the device process keeps every CPU); default: unpinned")
+    ap.add_argument("--devices", choices=("process", "thread"), default="process",
+                    help="where the simulated devices run: their own process (default; as real devices, they do "
+                         "not share the bridge's interpreter) or threads of the bridge's process (as before issue "
+                         "17); the Dynamixel row always runs them in threads (its fake serial port stays in-process)")
+    ap.add_argument("--busy-core", action="store_true",
+                    help="keep one core busy with another process (a spinning loop) while streaming")
     ap.add_argument("--json", action="store_true", help="print JSON instead of the table")
     a = ap.parse_args(argv)
     if a.repeats < 1:
@@ -82,6 +141,14 @@ def main(argv: list[str] | None = None) -> int:
             sched = f"SCHED_FIFO {a.rt_priority}"
         except (PermissionError, OSError, AttributeError) as e:
             print(f"cannot use SCHED_FIFO ({e}); running on the normal scheduler", file=sys.stderr)
+    pinned = "unpinned"
+    if a.pin_cpu is not None:
+        try:
+            os.sched_setaffinity(0, {a.pin_cpu})
+            pinned = f"CPU {a.pin_cpu}"
+        except (OSError, ValueError) as e:
+            ap.error(f"--pin-cpu {a.pin_cpu}: cannot pin to it ({e}); this machine has CPUs "
+                     f"{sorted(os.sched_getaffinity(0))}")
     # Four threads hand each cycle's frames to each other (control, Notifier, simulated devices);
     # CPython's default 5 ms GIL switch interval would let one of them sit on the GIL for a
     # whole cycle.
@@ -91,43 +158,54 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{a.skill} is not feasible on {a.robot}: {rep.reasons[0]}", file=sys.stderr)
         return 1
     traj = rep.trajectory
+    dev = a.devices
     repeats = []
-    for i in range(a.repeats):
-        rows = [_stream(robot, plan, traj, 1000.0, a.seconds), _stream(robot, plan, traj, 500.0, a.seconds),
-                _stream(robot, plan, traj, 500.0, a.seconds, log=True),
-                _stream(robot, plan, traj, 500.0, a.seconds, ft=FtBackend.NETFT),
-                _stream(robot, plan, traj, 500.0, a.seconds, ft=FtBackend.NETFT, utensil=UtensilBackend.DYNAMIXEL)]
-        for r in rows:
-            r["repeat"] = i
-        repeats.append(rows)
+    hog = _start_busy_core() if a.busy_core else None
+    try:
+        for i in range(a.repeats):
+            rows = [_stream(robot, plan, traj, 1000.0, a.seconds, devices=dev),
+                    _stream(robot, plan, traj, 500.0, a.seconds, devices=dev),
+                    _stream(robot, plan, traj, 500.0, a.seconds, log=True, devices=dev),
+                    _stream(robot, plan, traj, 500.0, a.seconds, ft=FtBackend.NETFT, devices=dev),
+                    _stream(robot, plan, traj, 500.0, a.seconds, ft=FtBackend.NETFT, utensil=UtensilBackend.DYNAMIXEL)]
+            for r in rows:
+                r["repeat"] = i
+            repeats.append(rows)
+        lat = _latency(robot, plan, traj, a.trials, a.seed, devices=dev)
+        lat_netft = _latency(robot, plan, traj, a.trials, a.seed, ft=FtBackend.NETFT, devices=dev)
+    finally:
+        if hog is not None:
+            hog.kill()
+            hog.wait()
     rows = repeats[0]
     # the spread of each row over the repeats: one lucky run is not the figure
     spread = [{"rate_hz": r["rate_hz"], "ft": r["ft"], "utensil": r["utensil"], "session_log": r["session_log"],
                "jitter_p99_us": sorted(rr[j]["jitter_p99_us"] for rr in repeats),
                "deadline_misses": sorted(rr[j]["deadline_misses"] for rr in repeats),
                "safety_stops": sum(bool(rr[j]["safety_stops"]) for rr in repeats)} for j, r in enumerate(rows)]
-    lat = _latency(robot, plan, traj, a.trials, a.seed)
-    lat_netft = _latency(robot, plan, traj, a.trials, a.seed, ft=FtBackend.NETFT)
     out = {"machine": f"{platform.machine()}, {os.cpu_count()} cores, {platform.python_implementation()} "
                       f"{platform.python_version()}, load avg {os.getloadavg()[0]:.1f} at start",
-           "scheduler": sched,
+           "scheduler": sched, "pinned": pinned, "devices": dev, "busy_core": a.busy_core,
            "streaming": rows, "repeats": repeats, "spread": spread,
            "stop_latency": lat, "stop_latency_netft": lat_netft,
-           "targets": {"jitter_p99_us_at_500hz": TARGET_P99_JITTER_US_500HZ,
-                       "stop_latency_p99_ms": TARGET_P99_STOP_LATENCY_MS},
-           "meets_targets": bool(rows[1]["jitter_p99_us"] <= TARGET_P99_JITTER_US_500HZ
-                                 and lat["stop_latency_p99_ms"] <= TARGET_P99_STOP_LATENCY_MS)}
+           "targets": judge(repeats, lat["stop_latency_p99_ms"], a.busy_core)}
+    out["meets_targets"] = all(out["targets"].values())
     if a.json:
         print(json.dumps(out, indent=1))
         return 0
-    print(f"hw_bridge benchmark on {out['machine']}, {sched} ({a.robot}, {a.skill}, simulated devices, virtual CAN)")
-    print(f"{'rate':>8} {'F/T':>7} {'utensil':>9} {'log':>4} {'cycles':>7} {'jitter p50':>11} {'p99':>9} {'max':>9} "
+    print(f"hw_bridge benchmark on {out['machine']}, {sched}, {pinned}, devices in {dev}s"
+          f"{', one core kept busy' if a.busy_core else ''} ({a.robot}, {a.skill}, simulated devices, virtual CAN)")
+    print(f"{'rate':>8} {'F/T':>7} {'utensil':>9} {'devices':>8} {'log':>4} {'cycles':>7} {'jitter p50':>11} {'p99':>9} {'max':>9} "
           f"{'busy p99':>9} {'misses':>7}")
     for r in (r for rr in repeats for r in rr):
-        print(f"{r['rate_hz']:6.0f}Hz {r['ft']:>7} {r['utensil']:>9} {'yes' if r['session_log'] else 'no':>4} {r['cycles']:7d} "
+        print(f"{r['rate_hz']:6.0f}Hz {r['ft']:>7} {r['utensil']:>9} {r['devices']:>8} {'yes' if r['session_log'] else 'no':>4} {r['cycles']:7d} "
               f"{r['jitter_p50_us']:9.1f}us {r['jitter_p99_us']:7.1f}us "
               f"{r['jitter_max_us']:7.0f}us {r['busy_p99_us']:7.0f}us {r['deadline_misses']:7d}"
               + (f"  stopped: {r['safety_stops'][0]['cause']} ({r['safety_stops'][0]['detail']})" if r["safety_stops"] else ""))
+    print("where a cycle's time goes (p50 / p99 us per stage; ft includes the device's reply):")
+    for r in (r for rr in repeats for r in rr):
+        print(f"{r['rate_hz']:6.0f}Hz {r['ft']:>7} {r['utensil']:>9} {'yes' if r['session_log'] else 'no':>4}  "
+              + "  ".join(f"{name} {r['stage_p50_us'][name]:.0f}/{r['stage_p99_us'][name]:.0f}" for name in r["stage_p50_us"]))
     if a.repeats > 1:
         for sp in spread:
             print(f"spread over {a.repeats} runs, {sp['rate_hz']:.0f} Hz {sp['ft']} {sp['utensil']}"
@@ -141,8 +219,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"stop latency, Net F/T (record over the limit received -> STOP frame), {ln['measured']}/{ln['trials']} trials: "
           f"p50 {ln['stop_latency_p50_ms']:.3f} ms, p99 {ln['stop_latency_p99_ms']:.3f} ms, "
           f"max {ln['stop_latency_max_ms']:.3f} ms")
-    print(f"targets: p99 jitter <= {TARGET_P99_JITTER_US_500HZ:.0f} us at 500 Hz, stop latency p99 <= "
-          f"{TARGET_P99_STOP_LATENCY_MS:.0f} ms -> {'met' if out['meets_targets'] else 'NOT met'}")
+    print("targets (issue 17): " + ", ".join(f"{k} {'met' if v else 'NOT met'}" for k, v in out["targets"].items())
+          + f" -> {'all met' if out['meets_targets'] else 'NOT all met'}")
     return 0
 
 

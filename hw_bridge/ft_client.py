@@ -188,15 +188,18 @@ class FtClient:
                               f"({self.cal.counts_per_force}, {self.cal.counts_per_torque})")
         return cf, ct
 
-    def tare(self, n: int = 50, timeout_s: float = 0.1) -> np.ndarray:
+    def tare(self, n: int = 50, timeout_s: float = 0.1, between: Callable[[], None] | None = None) -> np.ndarray:
         """Bias = mean raw gauges of n readings; call with the sensor at rest and unloaded.
-        Returns the bias (6,) counts."""
+        Returns the bias (6,) counts. ``between``: called after each reading (the HIL keeps the
+        utensil's setpoint watchdogs fed with it)."""
         raws = []
         for _ in range(n):
             r = self.read_blocking(timeout_s)
             if r.status & ati.STATUS_FAULT_MASK:
                 raise ReplyTimeout(f"F/T status '{ati.describe_status(r.status)}' during tare")
             raws.append(r.raw)
+            if between is not None:
+                between()
         self.bias = np.mean(raws, axis=0)
         with self._lock:
             last = self.latest  # re-expressed with the bias: the first cycle may still read it

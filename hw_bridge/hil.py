@@ -8,11 +8,11 @@ import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import can
 import numpy as np
 
 from . import ati
 from .arm.mujoco_arm import MujocoArm
+from .arm.udp_arm import UdpArm
 from .ati import AtiIds, nano25_like_calibration
 from .backends import FtBackend, UtensilBackend
 from .bridge import BusEndpoint
@@ -25,12 +25,15 @@ from .ft_client import FtClient
 from .netft_client import DATAGRAM_FAULTS, DatagramFault, NetFtClient
 from .protocol import STOP_ID
 from .records import TARE_FILE, FlightRecorder, SessionLog
+from .sim.bus import loopback_bus
+from .sim.device_process import DeviceProcess, DeviceSpec
 from .sim.dynamixel import SimServo, fake_port_handler, servo_pair
 from .sim.ft import SimFtSensor
 from .sim.netft import SimNetFt
 from .sim.odrive import SimOdriveAxis
 from .sim.runner import DeviceRunner
-from .sim.wrench import MujocoContactWrench, RecordedWrench, push_direction
+from .sim.udp_bus import UdpBus
+from .sim.wrench import push_direction, wrench_source
 from .stop_logic import MonitorConfig, StopMonitor
 from .streamer import StreamConfig, Streamer, StreamResult
 from .utensil import UtensilClient
@@ -65,56 +68,80 @@ class HilWorld:
         utensil_backend: the utensil's drives: ODrive axes on the CAN bus, or two Dynamixel
             servos behind a fake serial port (:mod:`hw_bridge.sim.dynamixel`; on the stepped clock
             the utensil is read at its ticks, in real time by its worker thread).
+        device_process: run the simulated devices in a process of their own
+            (:mod:`hw_bridge.sim.device_process`: CAN over a UDP bus, the arm over UDP), so they do
+            not compete with the control loop for its interpreter. Default: in real time with the
+            ODrive utensil; a stepped clock keeps them in this process, stepped by it.
     """
 
     def __init__(self, robot, plan, trajectory, clock, ft_source="mujoco", wall_at_m: float | None = None,
                  bus_fault: BusFault | None = None, seed: int = 0, log_dir: str | Path | None = None,
                  monitor_config: MonitorConfig = MonitorConfig(), rate_hz: float = 500.0, bus_monitor: bool = True,
                  ft_tip_path_m: np.ndarray | None = None, ft_backend: FtBackend = FtBackend.ATI_CAN,
-                 datagram_fault: DatagramFault | None = None, utensil_backend: UtensilBackend = UtensilBackend.ODRIVE):
+                 datagram_fault: DatagramFault | None = None, utensil_backend: UtensilBackend = UtensilBackend.ODRIVE,
+                 device_process: bool | None = None):
         self.ft_backend = FtBackend(ft_backend)
         self.utensil_backend = UtensilBackend(utensil_backend)
-        if ft_tip_path_m is not None and (isinstance(ft_source, str) or callable(ft_source)):
-            raise ConfigError("ft_tip_path_m goes with a recorded (K, 7) wrench series, not with "
-                              f"ft_source {ft_source!r}")
         self.robot, self.plan, self.traj, self.clock = robot, plan, trajectory, clock
         self.monitor_config, self.rate_hz = monitor_config, rate_hz
         n_arm = robot.n_arm
-        ch = f"hil-{uuid.uuid4().hex[:8]}"
-        self.dev_bus = can.Bus(interface="virtual", channel=ch)
-        # A passive node that keeps every frame for the stop latency on the bus. Each extra node
-        # costs every sender a copy and a thread wake-up per frame, so it is optional.
-        self.monitor_bus = can.Bus(interface="virtual", channel=ch) if bus_monitor else None
-        self.bridge_bus = FaultyBus(can.Bus(interface="virtual", channel=ch), clock, bus_fault)
+        if device_process is None:
+            # Real time with the CAN utensil: the devices leave the bridge's interpreter. The
+            # Dynamixel servos sit behind a fake serial port, which does not cross processes.
+            device_process = isinstance(clock, MonotonicClock) and self.utensil_backend is UtensilBackend.ODRIVE
+        if device_process and not isinstance(clock, MonotonicClock):
+            raise ConfigError("device_process: the devices of a stepped-clock run are stepped by its clock, in this process")
+        if device_process and self.utensil_backend is not UtensilBackend.ODRIVE:
+            raise ConfigError(f"device_process: the {self.utensil_backend.value} utensil's fake serial port does not "
+                              "cross processes; use the odrive utensil or device_process=False")
         self.cal = nano25_like_calibration()
         self.ids = AtiIds()
         q0 = trajectory.q[0]
-        self.arm = MujocoArm(robot, clock, q0=q0[:n_arm])
-        self.axes: list[SimOdriveAxis] | list[SimServo]
+        self.devices: DeviceProcess | None = None
+        self.runner: DeviceRunner | None = None
+        self.dev_bus = None
+        self.ft_sim: SimFtSensor | SimNetFt | None = None
+        self.axes: list[SimOdriveAxis] | list[SimServo] = []
+        self.arm: MujocoArm | UdpArm
         servos: list[SimServo] = []
-        if self.utensil_backend is UtensilBackend.DYNAMIXEL:
-            self.axes = servos = servo_pair((float(q0[n_arm]), float(q0[n_arm + 1])), t0_s=clock.now())
+        netft_link: tuple | None = None  # (udp port, tcp port, counts per force, counts per torque)
+        if device_process:
+            # A passive node that keeps every frame for the stop latency on the bus.
+            self.monitor_bus = UdpBus() if bus_monitor else None
+            inner = UdpBus(peers=[self.monitor_bus.port] if self.monitor_bus is not None else [])
+            self.bridge_bus = FaultyBus(inner, clock, bus_fault)
+            peers = (inner.port,) + ((self.monitor_bus.port,) if self.monitor_bus is not None else ())
+            self.devices = DeviceProcess(DeviceSpec(robot.name, plan, tuple(float(v) for v in q0), ft_source, wall_at_m,
+                                                    ft_tip_path_m, self.ft_backend, seed, peers))
+            inner.add_peer(self.devices.bus_port)
+            self.arm = UdpArm(n_arm, self.devices.arm_port)
+            self.axis_heartbeat_period_s = self.devices.heartbeat_period_s
+            netft_link = self.devices.netft
         else:
-            self.axes = [SimOdriveAxis(1, pos_rad=float(q0[n_arm])), SimOdriveAxis(2, pos_rad=float(q0[n_arm + 1]))]
-        can_axes = [a for a in self.axes if isinstance(a, SimOdriveAxis)]
-        q_full = lambda: np.concatenate([self.arm.read_state().q, [a.pos_rad for a in self.axes]])  # noqa: E731
-        if callable(ft_source) and not isinstance(ft_source, str):
-            self.source = ft_source
-        elif isinstance(ft_source, str):
-            if ft_source != "mujoco":
-                raise ConfigError(f"ft_source {ft_source!r}: allowed 'mujoco' or a recorded (K, 7) wrench series")
-            d = push_direction(plan) if wall_at_m is not None else np.array([1.0, 0.0])
-            self.source = MujocoContactWrench(robot, q_full, wall_at_m, d)
-        else:
-            tip = (lambda: np.asarray(tip_in_plate(robot, q_full()))) if ft_tip_path_m is not None else None  # noqa: E731
-            self.source = RecordedWrench(ft_source, ft_tip_path_m, tip)
-        self.ft_sim: SimFtSensor | SimNetFt
-        if self.ft_backend is FtBackend.NETFT:
-            self.ft_sim = SimNetFt(self.source, now=clock.now, seed=seed).start()
-            self.runner = DeviceRunner(self.dev_bus, [*can_axes, self.arm], clock)
-        else:
-            self.ft_sim = SimFtSensor(self.source, self.cal, self.ids, seed=seed)
-            self.runner = DeviceRunner(self.dev_bus, [self.ft_sim, *can_axes, self.arm], clock)
+            ch = f"hil-{uuid.uuid4().hex[:8]}"
+            self.dev_bus = loopback_bus(ch)
+            # A passive node that keeps every frame for the stop latency on the bus. Each extra
+            # node costs every sender a copy and a thread wake-up per frame, so it is optional.
+            self.monitor_bus = loopback_bus(ch) if bus_monitor else None
+            self.bridge_bus = FaultyBus(loopback_bus(ch), clock, bus_fault)
+            arm = self.arm = MujocoArm(robot, clock, q0=q0[:n_arm])
+            if self.utensil_backend is UtensilBackend.DYNAMIXEL:
+                self.axes = servos = servo_pair((float(q0[n_arm]), float(q0[n_arm + 1])), t0_s=clock.now())
+            else:
+                self.axes = [SimOdriveAxis(1, pos_rad=float(q0[n_arm])), SimOdriveAxis(2, pos_rad=float(q0[n_arm + 1]))]
+            self.axis_heartbeat_period_s = getattr(self.axes[0], "heartbeat_period_s", 0.0)
+            can_axes = [a for a in self.axes if isinstance(a, SimOdriveAxis)]
+            axes = self.axes
+            q_full = lambda: np.concatenate([arm.read_state().q, [a.pos_rad for a in axes]])  # noqa: E731
+            source = wrench_source(robot, plan, q_full, ft_source, wall_at_m, ft_tip_path_m)
+            if self.ft_backend is FtBackend.NETFT:
+                netft_sim = self.ft_sim = SimNetFt(source, now=clock.now, seed=seed).start()
+                netft_link = (netft_sim.udp_port, netft_sim.tcp_port, netft_sim.cpf, netft_sim.cpt)
+                self.runner = DeviceRunner(self.dev_bus, [*can_axes, arm], clock)
+            else:
+                self.ft_sim = SimFtSensor(source, self.cal, self.ids, seed=seed)
+                self.runner = DeviceRunner(self.dev_bus, [self.ft_sim, *can_axes, arm], clock)
+        self._netft_link = netft_link
         self.session: SessionLog | None = None
         self.log_dir = Path(log_dir) if log_dir is not None else None
         if self.log_dir is not None:
@@ -131,17 +158,18 @@ class HilWorld:
                 clock.add_ticker(self.utensil.step)
         else:
             self.utensil = UtensilClient(self.endpoint.send, clock)
-        if isinstance(self.ft_sim, SimNetFt):
-            self.ft = NetFtClient(("127.0.0.1", self.ft_sim.udp_port), clock, calinfo_port=self.ft_sim.tcp_port,
-                                  counts_per_force=self.ft_sim.cpf, counts_per_torque=self.ft_sim.cpt,
+        if netft_link is not None:
+            self.ft = NetFtClient(("127.0.0.1", netft_link[0]), clock, calinfo_port=netft_link[1],
+                                  counts_per_force=netft_link[2], counts_per_torque=netft_link[3],
                                   fault=datagram_fault)
         else:
             self.ft = FtClient(self.bridge_bus, self.cal, clock, self.ids, send=self.endpoint.send)
         self.endpoint.clients = [c for c in (self.ft, self.utensil) if isinstance(c, FtClient | UtensilClient)]
-        if isinstance(clock, SimClock):
-            clock.add_ticker(lambda t: self.runner.step(t))
-        else:
-            self.runner.start()
+        runner = self.runner
+        if runner is not None and isinstance(clock, SimClock):
+            clock.add_ticker(lambda t: runner.step(t))
+        elif runner is not None:
+            runner.start()
 
     def _header(self) -> dict:
         lim = self.robot.limits
@@ -150,19 +178,22 @@ class HilWorld:
                 "joints": list(self.robot.joints),
                 "ft": ({"backend": FtBackend.ATI_CAN.value, "base_id": self.ids.base_id, "matrix": self.cal.matrix.tolist(),
                         "counts_per_force": self.cal.counts_per_force, "counts_per_torque": self.cal.counts_per_torque}
-                       if not isinstance(self.ft_sim, SimNetFt) else
-                       {"backend": FtBackend.NETFT.value, "counts_per_force": self.ft_sim.cpf,
-                        "counts_per_torque": self.ft_sim.cpt}),
+                       if self._netft_link is None else
+                       {"backend": FtBackend.NETFT.value, "counts_per_force": self._netft_link[2],
+                        "counts_per_torque": self._netft_link[3]}),
                 "limits": {"position_min": fin(lim.position_min), "position_max": fin(lim.position_max),
                            "velocity": fin(lim.velocity)}}
 
     def start(self) -> None:
         """Arm the utensil, check the F/T board's counts per unit, tare it at rest."""
         # Utensil first: its arming waits for heartbeats (100 ms), longer than the F/T board's
-        # host watchdog; the tare is quick enough for the axes' setpoint watchdogs.
-        self.utensil.arm(self.traj.q[0][self.robot.n_arm:])
+        # host watchdog. The tare holds the utensil where it is after every reading: with the
+        # devices in another process on a busy machine twenty readings can outlast the axes'
+        # setpoint watchdogs (50 ms).
+        hold = self.traj.q[0][self.robot.n_arm:]
+        self.utensil.arm(hold)
         self.ft.check_counts()
-        bias = self.ft.tare(n=20)
+        bias = self.ft.tare(n=20, between=lambda: self.utensil.set_position(hold, np.zeros(2)))
         if self.session is not None:
             self.session.write_file(TARE_FILE, {"bias_counts": bias.tolist()})
 
@@ -176,8 +207,20 @@ class HilWorld:
             raise RuntimeError("bus fault: the HIL world was built without it")
         bus_fault.t_fault_s = t_s
 
+    def apply_device_fault(self, name: str, t_s: float, spike_n: float) -> None:
+        """Switch a simulated device into a fault, in this process or in the device process."""
+        if self.devices is not None:
+            self.devices.apply_fault(name, t_s, spike_n)
+        else:
+            apply_device_fault(name, self, t_s, spike_n)
+
     def close(self) -> None:
-        self.runner.stop()
+        if self.runner is not None:
+            self.runner.stop()
+        if isinstance(self.arm, UdpArm):
+            self.arm.close()
+        if self.devices is not None:
+            self.devices.close()
         if isinstance(self.utensil, DynamixelUtensil):
             self.utensil.close()
         if isinstance(self.ft, NetFtClient):
@@ -285,7 +328,7 @@ class _FaultTrigger:
             if self.fault in BUS_FAULTS:
                 self.world.start_bus_fault(t)
             else:
-                apply_device_fault(self.fault, self.world, t, self.fault_force_n)
+                self.world.apply_device_fault(self.fault, t, self.fault_force_n)
 
 
 def run_once(robot, plan, trajectory, *, fault: str | None = None, fault_at_s: float = 0.3, rate_hz: float = 500.0,
@@ -293,13 +336,14 @@ def run_once(robot, plan, trajectory, *, fault: str | None = None, fault_at_s: f
              max_duration_s: float = 60.0, monitor_config: MonitorConfig = MonitorConfig(), seed: int = 0,
              hold_after_s: float = 0.0, fault_force_n: float = 40.0, bus_monitor: bool = True,
              ft_tip_path_m: np.ndarray | None = None, ft_backend: FtBackend = FtBackend.ATI_CAN,
-             utensil_backend: UtensilBackend = UtensilBackend.ODRIVE) -> HilRun:
+             utensil_backend: UtensilBackend = UtensilBackend.ODRIVE, device_process: bool | None = None) -> HilRun:
     """Run the plan once through the bridge against the simulated devices, optionally with one
     fault starting ``fault_at_s`` after streaming starts. ``ft_source``, ``wall_at_m`` and
     ``ft_tip_path_m``: the F/T simulator's wrench source (see :class:`HilWorld`); ``ft_backend``:
     the F/T link; ``utensil_backend``: the utensil's drives. With the Net F/T, the link faults (drop,
     delay, duplicate, corrupt, reorder) act on its datagrams; notifier_death stays on the CAN bus
-    (the utensil's)."""
+    (the utensil's). ``device_process``: the simulated devices in a process of their own (default:
+    in real time with the ODrive utensil; see :class:`HilWorld`)."""
     ft_backend = FtBackend(ft_backend)
     clock = MonotonicClock() if realtime else SimClock()
     cfg = StreamConfig(rate_hz=rate_hz, max_duration_s=max_duration_s, hold_after_s=hold_after_s)
@@ -307,9 +351,9 @@ def run_once(robot, plan, trajectory, *, fault: str | None = None, fault_at_s: f
     world = HilWorld(robot, plan, trajectory, clock, ft_source, wall_at_m,
                      BusFault(fault, math.inf) if fault in BUS_FAULTS and not on_datagrams else None, seed, log_dir,
                      monitor_config, rate_hz, bus_monitor, ft_tip_path_m, ft_backend,
-                     DatagramFault(fault, math.inf) if on_datagrams and fault is not None else None, utensil_backend)
+                     DatagramFault(fault, math.inf) if on_datagrams and fault is not None else None, utensil_backend,
+                     device_process)
     try:
-        world.start()
         lim = robot.limits
         executor = PlanExecutor(trajectory, phase_specs(plan, trajectory), lim.acceleration, lim.jerk, cfg.period_s)
         monitor = StopMonitor(monitor_config, lim.position_min, lim.position_max, lim.velocity)
@@ -318,6 +362,8 @@ def run_once(robot, plan, trajectory, *, fault: str | None = None, fault_at_s: f
         flight_dir = world.log_dir if world.log_dir is not None else None
         streamer = Streamer(executor, world.ft, world.utensil, world.arm, world.endpoint, monitor, clock, cfg,
                             world.session, recorder, flight_dir, on_cycle)
+        # armed and tared last: streaming starts at once, before the utensil's watchdogs run out
+        world.start()
         res = streamer.run()
         # Stop receiving before counting: the log and the dispatcher then agree on every frame.
         world.endpoint.close()
@@ -356,7 +402,7 @@ def _checks(run: HilRun, world: HilWorld, mc: MonitorConfig, cfg: StreamConfig) 
         window = detection_window_s(run.fault, mc, cfg.period_s, world.ft_backend)
         allowed = math.ceil(window / cfg.period_s - 1e-9) + 1
         if run.fault in ("utensil_heartbeat_loss", "utensil_fault"):
-            allowed += math.ceil(world.axes[0].heartbeat_period_s / cfg.period_s)
+            allowed += math.ceil(world.axis_heartbeat_period_s / cfg.period_s)
         out["stop_cycles_after_fault"] = got["cycle"] - run.fault_cycle
         # Stopping before the fault was injected is a stop for another reason (in real time: the
         # machine stalled the loop), not the fault's.

@@ -25,6 +25,7 @@ import itertools
 import socket
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from enum import Enum
 
@@ -293,8 +294,9 @@ class NetFtClient:
         self.cpf, self.cpt, self._counts_known = float(cpf), float(cpt), True
         return cpf, cpt
 
-    def tare(self, n: int = 50, timeout_s: float = 0.1) -> np.ndarray:
-        """Bias = mean counts of n records, sensor at rest and unloaded. Returns the bias (6,)."""
+    def tare(self, n: int = 50, timeout_s: float = 0.1, between: Callable[[], None] | None = None) -> np.ndarray:
+        """Bias = mean counts of n records, sensor at rest and unloaded. Returns the bias (6,).
+        ``between``: called after each record (the HIL keeps the utensil's watchdogs fed with it)."""
         if not self._counts_known:
             raise ConfigError("Net F/T: counts per unit unknown; call check_counts() or pass them")
         raws = []
@@ -303,6 +305,8 @@ class NetFtClient:
             if self.device_status:
                 raise ReplyTimeout(f"Net F/T status word 0x{self.device_status:08X} during tare")
             raws.append(r.raw)
+            if between is not None:
+                between()
         self.bias = np.mean(raws, axis=0)
         with self._lock:
             last = self.latest

@@ -37,6 +37,12 @@ SCHEMA_VERSION = 1
 from skills.files import write_atomic  # noqa: E402  (one crash-safe writer for the project)
 
 
+def as_record(record) -> dict:
+    """A cycle record as its JSON dict: a dict as it is, a record object (the streamer's
+    ``CycleRecord``) through its ``to_dict``."""
+    return record if isinstance(record, dict) else record.to_dict()
+
+
 class BackgroundWriter:
     """One thread that runs queued write jobs in order (the control loop only enqueues)."""
 
@@ -100,7 +106,7 @@ class FlightRecorder:
             head = json.dumps({"schema_version": SCHEMA_VERSION, "cycle": cycle, "cause": cause.label})
             parts = []
             for i, c in enumerate(cycles):
-                parts.append(json.dumps(c))
+                parts.append(json.dumps(as_record(c)))
                 if i % 8 == 7:
                     time.sleep(0)  # hand the GIL back to the control loop
             write_atomic(path, head[:-1] + ', "cycles": [' + ",".join(parts) + "]}")
@@ -171,13 +177,14 @@ class SessionLog:
         """A finished JSON file in the session directory (atomic), e.g. the tare."""
         write_atomic(self.dir / name, json.dumps(obj))
 
-    def write_cycle(self, record: dict) -> None:
-        """Queue one cycle's line (the record must not change after this call)."""
+    def write_cycle(self, record) -> None:
+        """Queue one cycle's line: a dict or a record with ``to_dict`` (converted by the writer
+        thread); the record must not change after this call."""
         self.lines += 1
         self.writer.put(lambda: self._write_line(record))
 
     def _write_line(self, record: dict) -> None:
-        self._cycles.write(json.dumps(record, separators=(",", ":")) + "\n")
+        self._cycles.write(json.dumps(as_record(record), separators=(",", ":")) + "\n")
         self._cycles.flush()
 
     def close(self, summary: dict) -> None:

@@ -16,6 +16,7 @@ import math
 import sys
 import time
 from dataclasses import dataclass, field
+from enum import IntEnum
 
 import numpy as np
 
@@ -58,18 +59,30 @@ class StreamConfig:
         return 1.0 / self.rate_hz
 
 
+class Stage(IntEnum):
+    """The parts of a cycle, in order; a column of :attr:`StreamResult.stage_us`."""
+
+    FT = 0  # request the F/T reading and wait for it (the device's reply time is in here)
+    DECIDE = 1  # gather the inputs and let the stop monitor decide (and act on a stop)
+    SEND = 2  # the executor's setpoint to the arm and the utensil
+    RECORD = 3  # the cycle's record to the flight recorder and the session log's queue
+    HEARTBEAT = 4  # the bridge heartbeat (every heartbeat_period_s) and the loop's bookkeeping
+
+
 @dataclass
 class StreamResult:
     """What a run did. lateness_us: (K,) cycle start minus its scheduled time, us; busy_us: (K,)
     cycle work time, us; phase_stops / safety_stops: dicts with the cycle, the time (``t_s`` on
     the bridge's monotonic clock, ``t_run_s`` since the run's first cycle), the phase (and a
     safety stop's ``cause``, a :class:`StopCause`, and ``detail``); decisions: per cycle None or
-    (cycle, StopKind, StopCause)."""
+    (cycle, StopKind, StopCause); stage_us: (K, len(Stage)) time of each part of each cycle, us
+    (the row sums to busy_us)."""
 
     cycles: int = 0
     rate_hz: float = 0.0
     lateness_us: np.ndarray = field(default_factory=lambda: np.zeros(0))
     busy_us: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    stage_us: np.ndarray = field(default_factory=lambda: np.zeros((0, len(Stage))))
     deadline_misses: int = 0
     phase_stops: list = field(default_factory=list)
     safety_stops: list = field(default_factory=list)
@@ -85,6 +98,32 @@ class StreamResult:
         session summary and the JSON reports have always carried (an IntEnum would be written as
         its code)."""
         return [dict(s, cause=s["cause"].label) for s in self.safety_stops]
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class CycleRecord:
+    """One cycle as the flight recorder and the session log keep it. The loop only builds this;
+    :meth:`to_dict` (the JSON line of ``cycles.jsonl``) runs in the session log's writer thread
+    or when a flight record is written, not in the cycle. The arrays are the cycle's own (not
+    changed later)."""
+
+    k: int
+    t_s: float
+    t_sched_s: float
+    tau_s: float
+    mode: object  # executor Mode (a str enum)
+    inputs: CycleInputs
+    decision: Decision
+    sp_q: np.ndarray
+    sp_qd: np.ndarray
+    wrench: np.ndarray | None
+    arm_error: str | None
+
+    def to_dict(self) -> dict:
+        return {"k": self.k, "t_s": self.t_s, "t_sched_s": self.t_sched_s, "tau_s": self.tau_s, "mode": self.mode,
+                "inputs": self.inputs.to_dict(), "decision": self.decision.to_dict(),
+                "sp_q": self.sp_q.tolist(), "sp_qd": self.sp_qd.tolist(),
+                "wrench": self.wrench.tolist() if self.wrench is not None else None, "arm_error": self.arm_error}
 
 
 class Streamer:
@@ -120,11 +159,11 @@ class Streamer:
         return CycleInputs(
             k=k, t_s=t, lateness_s=lateness_s, phase=self.ex.phase, phase_conditions=self.ex.streaming,
             end_force_n=ph.end_force_n, limit_force_n=ph.limit_force_n,
-            ft_seq=r.seq if r else 0, ft_raw=tuple(int(v) for v in r.raw) if r else (0,) * 6,
+            ft_seq=r.seq if r else 0, ft_raw=tuple(np.asarray(r.raw, dtype=np.int64).tolist()) if r else (0,) * 6,
             force_n=r.force_n if r else 0.0, ft_age_s=(t - r.t_s) if r else math.inf,
             ft_status=r.status if r else 0, ft_error=self.ft.error,
             hb_age_s=u.hb_age_s, axis_error=u.axis_error, axis_state=u.axis_state, utensil_error=self.ut.error,
-            q_next=tuple(float(v) for v in sp_next.q), qd_next=tuple(float(v) for v in sp_next.qd),
+            q_next=tuple(sp_next.q.tolist()), qd_next=tuple(sp_next.qd.tolist()),
             stop_frame=stop.cause if stop is not None else None,
             bus_error=self.ep.bus_error(), arm_fault=st.fault,
         )
@@ -161,7 +200,8 @@ class Streamer:
         cfg, clock = self.cfg, self.clock
         T = cfg.period_s
         res = StreamResult(rate_hz=cfg.rate_hz)
-        late, busy = [], []
+        late, busy, stages = [], [], []
+        perf = time.perf_counter
         t0 = clock.now() + T
         next_hb = t0
         t_done = None
@@ -171,7 +211,7 @@ class Streamer:
             t_sched = t0 + k * T
             clock.sleep_until(t_sched)
             t = clock.now()
-            wall0 = time.perf_counter()
+            wall0 = perf()
             late.append((t - t_sched) * 1e6)
             if self.on_cycle is not None:
                 self.on_cycle(k, t)
@@ -179,6 +219,7 @@ class Streamer:
             self.ft.request()
             self.ft.wait(cfg.ft_wait_fraction * T)
             t_in = clock.now()
+            w_ft = perf()
             # 2. Decide.
             x = self._inputs(k, t_in, self.ex.peek(), t - t_sched)
             d = self.monitor.evaluate(x)
@@ -192,6 +233,7 @@ class Streamer:
                                         "q": self.ex.last.q.tolist()})
                 self.ex.phase_stop()
             # 3. Setpoints.
+            w_decide = perf()
             step = self.ex.step()
             sp = step.setpoint
             arm_error = None
@@ -206,12 +248,11 @@ class Streamer:
             if step.mode is not SAFETY_BRAKE and d.kind is not StopKind.SAFETY_STOP:
                 self.ut.set_position(sp.q[self.n_arm:], sp.qd[self.n_arm:])
             # 4. Records.
+            w_send = perf()
             state = BridgeState.FAULT if self.monitor.fault else BridgeState.STREAMING
-            rec = {"k": k, "t_s": t, "t_sched_s": t_sched, "tau_s": step.tau_s, "mode": step.mode,
-                   "inputs": x.to_dict(), "decision": d.to_dict(),
-                   "sp_q": sp.q.tolist(), "sp_qd": sp.qd.tolist(),
-                   "wrench": self.ft.latest.wrench.tolist() if self.ft.latest is not None else None,
-                   "arm_error": arm_error}
+            latest = self.ft.latest
+            rec = CycleRecord(k, t, t_sched, step.tau_s, step.mode, x, d, sp.q.copy(), sp.qd.copy(),
+                              latest.wrench if latest is not None else None, arm_error)
             self.recorder.add(rec)
             if self.session is not None:
                 self.session.write_cycle(rec)
@@ -219,11 +260,14 @@ class Streamer:
                 writer = self.session.writer if self.session is not None else None
                 res.flight_records.append(str(self.recorder.dump(self.flight_dir, k, d.cause, writer)))
             res.decisions.append((k, d.kind, d.cause) if d.kind is not StopKind.NONE else None)
+            w_record = perf()
             if t >= next_hb:
                 cause = self.monitor.fault.cause if self.monitor.fault else StopCause.NONE
                 self.ep.heartbeat(state, cause)
                 next_hb = t + cfg.heartbeat_period_s
-            busy.append((time.perf_counter() - wall0) * 1e6)
+            w_end = perf()
+            busy.append((w_end - wall0) * 1e6)
+            stages.append((w_ft - wall0, w_decide - w_ft, w_send - w_decide, w_record - w_send, w_end - w_record))
             k += 1
             if step.mode is DONE and t_done is None:
                 t_done = t
@@ -234,5 +278,6 @@ class Streamer:
         res.cycles = k
         res.lateness_us = np.array(late)
         res.busy_us = np.array(busy)
+        res.stage_us = np.array(stages).reshape(-1, len(Stage)) * 1e6
         res.deadline_misses = int(np.sum(res.lateness_us + res.busy_us > T * 1e6))
         return res

@@ -58,6 +58,7 @@ class UtensilClient:
         self._hb = [od.Heartbeat(0, AxisState.UNDEFINED), od.Heartbeat(0, AxisState.UNDEFINED)]
         self._pos = [0.0, 0.0]
         self.error: str | None = None
+        self._heard = threading.Event()  # set by every heartbeat (arming waits on it)
 
     def on_message(self, msg: can.Message) -> None:
         for i, n in enumerate(self.nodes):
@@ -69,6 +70,7 @@ class UtensilClient:
                     hb = od.decode_heartbeat(n, msg)
                     with self._lock:
                         self._hb[i], self._hb_t[i] = hb, self.clock.now()
+                    self._heard.set()
                 elif cmd == od.CMD_ENCODER_ESTIMATES:
                     e = od.decode_encoder_estimates(n, msg)
                     with self._lock:
@@ -101,7 +103,12 @@ class UtensilClient:
             s = self.status()
             if all(st == AxisState.CLOSED_LOOP_CONTROL and a < math.inf for st, a in zip(s.axis_state, s.hb_age_s, strict=True)):
                 return
+            self._heard.clear()
             self.set_position(hold_rad, np.zeros(2))
+            # Heartbeats reach us through the bus's receive thread: give it (real) time to hand
+            # them over before the clock moves on (a stepped clock would otherwise run out its
+            # timeout before the thread has run once).
+            self.clock.wait(self._heard, 0.005)
             self.clock.sleep_until(self.clock.now() + 0.005)
         raise ReplyTimeout(f"utensil axes did not enter closed loop within {timeout_s} s: {self.status()}")
 

@@ -19,6 +19,9 @@ def test_bench_short_run_reports_jitter_misses_and_stop_latency(capsys):
         assert r["cycles"] > 0
         for k in ("jitter_p50_us", "jitter_p99_us", "jitter_max_us", "deadline_misses"):
             assert r[k] >= 0
+        stages = ["ft", "decide", "send", "record", "heartbeat"]
+        assert list(r["stage_p50_us"]) == stages and list(r["stage_p99_us"]) == stages
+        assert all(r["stage_p99_us"][s] >= r["stage_p50_us"][s] >= 0 for s in stages)
     lat = out["stop_latency"]
     assert lat["measured"] >= 1 and lat["stop_latency_p50_ms"] > 0
     # the Net F/T's trials are real time at 1 kHz too: a loaded machine may end both of two in an
@@ -27,6 +30,8 @@ def test_bench_short_run_reports_jitter_misses_and_stop_latency(capsys):
     assert ln["ft"] == "netft" and ln["trials"] == 2 and 0 <= ln["measured"] <= 2
     assert ln["measured"] == 0 or ln["stop_latency_p50_ms"] > 0
     assert "cores" in out["machine"] and isinstance(out["meets_targets"], bool)
+    assert out["devices"] == "process" and out["pinned"] == "unpinned" and not out["busy_core"]
+    assert [r["devices"] for r in out["streaming"]] == ["process"] * 4 + ["thread"]
 
 
 def test_bench_repeats_report_every_run_and_the_spread(capsys):
@@ -41,6 +46,44 @@ def test_bench_repeats_report_every_run_and_the_spread(capsys):
 def test_bench_table(capsys):
     assert main(["--seconds", "0.2", "--trials", "1"]) == 0
     text = capsys.readouterr().out
-    assert "jitter p50" in text and "stop latency" in text and "targets:" in text
+    assert "jitter p50" in text and "stop latency" in text and "targets (issue 17):" in text
     assert " yes " in text and " no " in text  # the log column
     assert " netft " in text and "stop latency, Net F/T" in text
+    assert " process " in text and " thread " in text  # the devices column: the Dynamixel row stays in threads
+
+
+def test_bench_in_threads_with_a_busy_core_and_pinned(capsys):
+    import os
+
+    cpus = os.sched_getaffinity(0)
+    try:  # the bench pins the process it runs in: here that is pytest's, given back below
+        assert main(["--seconds", "0.2", "--trials", "1", "--devices", "thread", "--busy-core", "--pin-cpu", "0",
+                     "--json"]) == 0
+    finally:
+        os.sched_setaffinity(0, cpus)
+    out = json.loads(capsys.readouterr().out)
+    assert out["devices"] == "thread" and out["busy_core"] and out["pinned"] == "CPU 0"
+    assert {r["devices"] for r in out["streaming"]} == {"thread"}
+    assert "jitter_500hz_most_runs" not in out["targets"]
+    with pytest.raises(SystemExit):
+        main(["--pin-cpu", "999"])
+
+
+def test_targets_are_judged_over_the_repeats():
+    from hw_bridge.bench import judge
+
+    def rows(j500, busy=200.0, misses=0, stop=None):
+        return [{"jitter_p99_us": 100.0, "deadline_misses": misses, "cycles": 10000, "busy_p99_us": 100.0,
+                 "safety_stops": []},
+                {"jitter_p99_us": j500, "deadline_misses": 0, "cycles": 5000, "busy_p99_us": busy,
+                 "safety_stops": [stop] if stop else []}]
+
+    good = [rows(150.0)] * 4 + [rows(400.0)]  # one run of five above 200 us, none above 500 us
+    assert all(judge(good, 0.5, busy_core=False).values())
+    assert not judge([rows(150.0)] * 3 + [rows(400.0)] * 2, 0.5, False)["jitter_500hz_most_runs"]
+    assert not judge([rows(150.0)] * 4 + [rows(600.0)], 0.5, False)["jitter_500hz_all_runs"]
+    assert "jitter_500hz_most_runs" not in judge(good, 0.5, busy_core=True)  # loaded: only the 500 us bound
+    assert not judge([rows(150.0, misses=11)] * 2 + [rows(150.0)] * 3, 0.5, False)["misses_1khz"]
+    assert not judge([rows(150.0, busy=301.0)] + [rows(150.0)] * 4, 0.5, False)["busy_500hz"]
+    assert not judge([rows(150.0, stop={"cause": "overrun"})] + [rows(150.0)] * 4, 0.5, False)["no_safety_stop_500hz"]
+    assert not judge(good, 2.5, False)["stop_latency"]

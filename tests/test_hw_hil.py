@@ -16,6 +16,7 @@ from hw_bridge.protocol import StopCause, StopFrame
 from hw_bridge.replay import replay
 from hw_bridge.sim.wrench import synthesize_wall_push_series
 from hw_bridge.stop_logic import StopKind
+from hw_bridge.streamer import Stage
 
 
 @pytest.fixture(scope="module")
@@ -52,6 +53,9 @@ def test_push_meets_the_wall_ends_the_phase_and_retreats(push, nominal):
     assert end[0] == pytest.approx(tip[0] - 0.01, abs=0.005)
     assert end[2] - tip[2] > 0.04
     assert all(v for k, v in run.checks.items())
+    # every cycle's time is split into its stages (the bench's "where the time goes")
+    assert r.stage_us.shape == (r.cycles, len(Stage)) and np.all(r.stage_us >= 0)
+    assert np.allclose(r.stage_us.sum(axis=1), r.busy_us, rtol=1e-9, atol=1e-3)
 
 
 def test_same_wall_with_a_recorded_wrench_series(push, nominal):

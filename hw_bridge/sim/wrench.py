@@ -293,3 +293,36 @@ def synthesize_wall_push_series(robot, trajectory, plan, wall_at_m: float, stiff
         base_dir = robot.plate.rotation() @ np.array([d2[0], d2[1], 0.0])
         out[k, 1:4] = R.T @ (-mag * base_dir)
     return out
+
+
+def wrench_source(robot, plan, q_full: Callable[[], np.ndarray], ft_source="mujoco", wall_at_m: float | None = None,
+                  ft_tip_path_m: np.ndarray | None = None) -> Callable[[float], np.ndarray]:
+    """The simulated F/T sensor's source for a HIL run: ``ft_source`` "mujoco" (a
+    :class:`MujocoContactWrench` with a wall at ``wall_at_m`` facing the plan's push), a
+    recorded (K, 7) series (a :class:`RecordedWrench`, played by the tip's position along
+    ``ft_tip_path_m`` when it is given), or a callable(t_s) -> (6,) used as it is.
+
+    Raises:
+        ConfigError: an unknown ``ft_source`` name, or a tip path with a source that is no series.
+    """
+    if ft_tip_path_m is not None and (isinstance(ft_source, str) or callable(ft_source)):
+        raise ConfigError("ft_tip_path_m goes with a recorded (K, 7) wrench series, not with "
+                          f"ft_source {ft_source!r}")
+    if callable(ft_source) and not isinstance(ft_source, str):
+        return ft_source
+    if isinstance(ft_source, str):
+        if ft_source != "mujoco":
+            raise ConfigError(f"ft_source {ft_source!r}: allowed 'mujoco' or a recorded (K, 7) wrench series")
+        d = push_direction(plan) if wall_at_m is not None else np.array([1.0, 0.0])
+        return MujocoContactWrench(robot, q_full, wall_at_m, d)
+    tip = None
+    if ft_tip_path_m is not None:
+        def tip() -> np.ndarray:
+            return robot.plate.to_plate(robot.fk(np.asarray(q_full())).p[None])[0]
+    return RecordedWrench(ft_source, ft_tip_path_m, tip)
+
+
+def no_wrench(t_s: float) -> np.ndarray:
+    """A source that feels nothing (a picklable one: it can be sent to the device process)."""
+    return np.zeros(6)
+

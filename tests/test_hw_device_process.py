@@ -1,0 +1,156 @@
+"""The simulated devices in their own process (real-time HIL), and the buses under them: the UDP
+bus that crosses processes and the in-process loopback bus without python-can's deep copies."""
+from __future__ import annotations
+
+import can
+import numpy as np
+import pytest
+
+from hw_bridge.arm.udp_arm import ArmLinkError, UdpArm
+from hw_bridge.backends import FtBackend, UtensilBackend
+from hw_bridge.clock import SimClock
+from hw_bridge.errors import ConfigError
+from hw_bridge.faults import EXPECTED_CAUSE
+from hw_bridge.hil import HilWorld, default_wall_at_m, run_once
+from hw_bridge.sim.bus import loopback_bus
+from hw_bridge.sim.device_process import DeviceProcess, DeviceProcessError, DeviceSpec
+from hw_bridge.sim.udp_bus import UdpBus, decode_frame, encode_frame
+
+
+def test_udp_bus_carries_every_field_to_every_peer_in_order():
+    a, b, c = UdpBus(), UdpBus(), UdpBus()
+    try:
+        a.add_peer(b.port)
+        a.add_peer(c.port)
+        sent = [can.Message(arbitration_id=0x7FF, is_extended_id=False, data=b""),
+                can.Message(arbitration_id=0x1ABCDEF0, is_extended_id=True, data=bytes(range(8))),
+                can.Message(arbitration_id=0x123, is_extended_id=False, is_remote_frame=True, dlc=4),
+                can.Message(arbitration_id=0x10, is_extended_id=False, is_fd=True, bitrate_switch=True,
+                            data=bytes(range(64)))]
+        for m in sent:
+            a.send(m)
+        for bus in (b, c):
+            got = [bus.recv(1.0) for _ in sent]
+            assert all(g is not None for g in got)
+            for m, g in zip(sent, got, strict=True):
+                assert m.equals(g, timestamp_delta=None, check_channel=False), (m, g)
+                assert g.is_rx and g.timestamp > 0
+        assert a.recv(0.0) is None  # a sender does not hear itself
+        assert b.recv(0.01) is None  # nothing more than was sent
+    finally:
+        for bus in (a, b, c):
+            bus.shutdown()
+    with pytest.raises(can.CanOperationError):
+        a.send(sent[0])
+
+
+def test_udp_bus_refuses_what_is_no_frame():
+    good = encode_frame(can.Message(arbitration_id=1, is_extended_id=False, data=b"\x01\x02"), 1.0)
+    with pytest.raises(can.CanOperationError, match="shorter than a frame header"):
+        decode_frame(good[:5])
+    with pytest.raises(can.CanOperationError, match="payload bytes"):
+        decode_frame(good[:-1])
+    with pytest.raises(ConfigError, match="not a port"):
+        UdpBus(peers=[70000])
+
+
+def test_loopback_bus_gives_each_receiver_its_own_frame():
+    tx, r1, r2 = loopback_bus("lb-test"), loopback_bus("lb-test"), loopback_bus("lb-test")
+    try:
+        tx.send(can.Message(arbitration_id=5, is_extended_id=False, data=b"\x01\x02\x03"))
+        m1, m2 = r1.recv(1.0), r2.recv(1.0)
+        assert m1 is not None and m2 is not None and m1 is not m2
+        m1.data[0] = 0xFF  # a receiver that edits its frame (a corrupting fault) changes nobody else's
+        assert bytes(m2.data) == b"\x01\x02\x03" and m1.is_rx and m2.channel == "lb-test"
+        assert tx.recv(0.0) is None
+    finally:
+        for bus in (tx, r1, r2):
+            bus.shutdown()
+
+
+def test_a_udp_arm_with_nobody_listening_says_so():
+    silent = UdpBus()  # a bound port that never answers
+    try:
+        with pytest.raises(ArmLinkError, match="no state from the arm"):
+            UdpArm(7, silent.port, first_state_timeout_s=0.2)
+    finally:
+        silent.shutdown()
+
+
+def test_a_device_process_that_cannot_start_says_why(push):
+    robot, plan, traj = push
+    spec = DeviceSpec("no_such_robot", plan, tuple(traj.q[0]), "mujoco", None, None, FtBackend.ATI_CAN, 0, ())
+    with pytest.raises(DeviceProcessError, match="no_such_robot"):
+        DeviceProcess(spec)
+
+
+def test_device_process_is_refused_where_it_cannot_work(push):
+    robot, plan, traj = push
+    with pytest.raises(ConfigError, match="stepped"):
+        HilWorld(robot, plan, traj, SimClock(), device_process=True)
+
+
+def test_devices_in_their_own_process_stop_the_push_at_the_wall(push):
+    """The real-time run with the devices in a child process: the push ends on its force at the
+    wall (3 N into the 1000 N/m block), the retreat runs, nothing is stopped for safety."""
+    robot, plan, traj = push
+    wall = default_wall_at_m(robot, plan)
+    run = run_once(robot, plan, traj, realtime=True, rate_hz=250.0, wall_at_m=wall, max_duration_s=12.0)
+    r = run.result
+    assert r.completed and not r.safety_stops, r.safety_stop_records()
+    assert [p["phase_name"] for p in r.phase_stops] == ["push"]
+    tip = run.tip_at_phase_stop_m[0]
+    assert wall + 0.001 < tip[0] < wall + 0.006  # real time: a cycle or two of travel more than stepped
+
+
+@pytest.mark.parametrize("fault", ["force_spike", "utensil_fault", "ft_silence"])
+def test_device_faults_reach_the_device_process_and_end_in_their_stop(push, fault):
+    robot, plan, traj = push
+    run = run_once(robot, plan, traj, realtime=True, rate_hz=250.0, fault=fault, fault_at_s=0.2, max_duration_s=3.0)
+    stops = run.result.safety_stops
+    assert stops and stops[0]["cause"] is EXPECTED_CAUSE[fault], run.result.safety_stop_records()
+    assert run.checks["after_fault"], run.checks
+
+
+def test_the_dynamixel_utensil_keeps_its_devices_in_process(push):
+    robot, plan, traj = push
+    from hw_bridge.clock import MonotonicClock
+
+    with pytest.raises(ConfigError, match="fake serial port"):
+        HilWorld(robot, plan, traj, MonotonicClock(), utensil_backend=UtensilBackend.DYNAMIXEL, device_process=True)
+
+
+@pytest.fixture(scope="module")
+def push():
+    from hw_bridge.hil import prepare
+
+    robot, plan, rep = prepare("franka_panda", "push_pos_x")
+    assert rep.feasible
+    return robot, plan, rep.trajectory
+
+
+def test_udp_arm_follows_targets_and_reports_faults(push):
+    """The arm over UDP: a target moves the simulated arm, and after the arm's dead-man has
+    tripped (no targets for 20 ms) the next target is refused with the arm's fault."""
+    from hw_bridge.arm.base import ArmFault
+
+    robot, plan, traj = push
+    spec = DeviceSpec(robot.name, plan, tuple(traj.q[0]), "mujoco", None, None, FtBackend.ATI_CAN, 0, ())
+    dp = DeviceProcess(spec)
+    try:
+        arm = UdpArm(robot.n_arm, dp.arm_port)
+        q = np.asarray(traj.q[0][: robot.n_arm]) + 0.01
+        import time
+
+        arm.send_target(q, np.zeros(robot.n_arm))
+        deadline = time.monotonic() + 1.0
+        while time.monotonic() < deadline and not np.allclose(arm.read_state().q, q):
+            time.sleep(0.002)
+        assert np.allclose(arm.read_state().q, q)
+        time.sleep(0.3)  # no targets: the arm brakes itself and reports it
+        with pytest.raises(ArmFault, match="commander lost"):
+            arm.send_target(q, np.zeros(robot.n_arm))
+        arm.close()
+    finally:
+        info = dp.close()
+    assert info is not None and info["runner_errors"] == [] and info["arm_targets"] == 1
