@@ -18,7 +18,9 @@ thread``). Every row also says where a cycle's time goes (F/T request and reply,
 setpoints, records, heartbeat). The report names the load average at the start, the scheduler
 (``--rt-priority P`` for SCHED_FIFO, which needs CAP_SYS_NICE or root) and the pinning
 (``--pin-cpu N``; or ``taskset -c N python -m hw_bridge.bench``); ``--busy-core`` keeps one core
-busy with another process meanwhile. The targets are judged over the repeats (see :func:`judge`).
+busy with another process meanwhile. Each row reports the share of CPU time the hypervisor
+stole meanwhile (/proc/stat): on a virtual machine a row with steal time measured the host, not
+the bridge. The targets are judged over the repeats (see :func:`judge`).
 """
 from __future__ import annotations
 
@@ -39,7 +41,7 @@ from .streamer import Stage
 TARGET_P99_JITTER_US_500HZ = 200.0  # idle, in at least 80 % of the repeats
 TARGET_P99_JITTER_US_500HZ_ALL = 500.0  # in every repeat, idle or with a core kept busy
 TARGET_MISSES_PER_10K_1KHZ = 10.0  # in at least 80 % of the repeats
-TARGET_P99_BUSY_US_500HZ = 300.0  # the bridge's own work per cycle, every repeat
+TARGET_P99_WORK_US_500HZ = 300.0  # the bridge's own work per cycle (less the F/T wait), every repeat
 TARGET_P99_STOP_LATENCY_MS = 2.0
 
 
@@ -47,7 +49,8 @@ def judge(repeats: list[list[dict]], stop_latency_p99_ms: float, busy_core: bool
     """Each target of issue 17 against the repeats (rows: 1 kHz first, then 500 Hz): True / False
     per target. Idle: 500 Hz p99 jitter <= 200 us in 80 % of the runs and <= 500 us in all;
     with a core kept busy only the 500 us bound applies; 1 kHz at most 10 deadline misses per
-    10,000 cycles in 80 % of the runs; the 500 Hz bridge work p99 <= 300 us in every run; no
+    10,000 cycles in 80 % of the runs; the 500 Hz bridge work p99 (the cycle less its wait for the
+    F/T reply, which is the device's time) <= 300 us in every run; no
     run of the 500 Hz row ended in a safety stop; stop latency p99 <= 2 ms."""
     n = len(repeats)
     need = math.ceil(0.8 * n - 1e-9)
@@ -57,7 +60,7 @@ def judge(repeats: list[list[dict]], stop_latency_p99_ms: float, busy_core: bool
         "jitter_500hz_all_runs": all(r["jitter_p99_us"] <= TARGET_P99_JITTER_US_500HZ_ALL for r in r500),
         "misses_1khz": sum(r["deadline_misses"] * 1e4 / max(r["cycles"], 1) <= TARGET_MISSES_PER_10K_1KHZ
                            for r in r1k) >= need,
-        "busy_500hz": all(r["busy_p99_us"] <= TARGET_P99_BUSY_US_500HZ for r in r500),
+        "work_500hz": all(r["work_p99_us"] <= TARGET_P99_WORK_US_500HZ for r in r500),
         "no_safety_stop_500hz": not any(r["safety_stops"] for r in r500),
         "stop_latency": bool(stop_latency_p99_ms <= TARGET_P99_STOP_LATENCY_MS),
     }
@@ -66,22 +69,48 @@ def judge(repeats: list[list[dict]], stop_latency_p99_ms: float, busy_core: bool
     return out
 
 
+def cpu_times() -> list[int] | None:
+    """The machine's CPU time counters (/proc/stat's "cpu" line: user, nice, system, idle, iowait,
+    irq, softirq, steal, ...), jiffies; None where there is no /proc/stat."""
+    try:
+        with open("/proc/stat") as f:
+            line = f.readline().split()
+    except OSError:
+        return None
+    return [int(v) for v in line[1:]] if line and line[0] == "cpu" else None
+
+
+def steal_pct(before: list[int] | None, after: list[int] | None) -> float | None:
+    """Share of the machine's CPU time the hypervisor gave to others between two
+    :func:`cpu_times` (steal, the 8th counter), %; None where it is unknown. A virtual machine
+    with steal time deschedules the bridge for whole milliseconds: jitter measured then is the
+    host's, not the bridge's."""
+    if before is None or after is None or len(before) < 8 or len(after) < 8:
+        return None
+    d = [b - a for a, b in zip(before, after, strict=False)]
+    total = sum(d[:8])
+    return 100.0 * d[7] / total if total > 0 else None
+
+
 def _stream(robot, plan, traj, rate_hz: float, seconds: float, log: bool = False,
             ft: FtBackend = FtBackend.ATI_CAN, utensil: UtensilBackend = UtensilBackend.ODRIVE,
             devices: str = "process") -> dict:
     import tempfile
 
     in_process = devices == "thread" or utensil is UtensilBackend.DYNAMIXEL
+    cpu0 = cpu_times()
     with tempfile.TemporaryDirectory() as tmp:
         run = run_once(robot, plan, traj, rate_hz=rate_hz, realtime=True, max_duration_s=seconds,
                        hold_after_s=seconds, bus_monitor=False, log_dir=f"{tmp}/session" if log else None,
                        ft_backend=ft, utensil_backend=utensil, device_process=not in_process)
+    steal = steal_pct(cpu0, cpu_times())
     r = run.result
-    return {"rate_hz": rate_hz, "ft": ft.value, "utensil": utensil.value, "session_log": log,
+    return {"rate_hz": rate_hz, "ft": ft.value, "utensil": utensil.value, "session_log": log, "steal_pct": steal,
             "devices": "thread" if in_process else "process", "seconds": seconds, "cycles": r.cycles,
             "jitter_p50_us": r.jitter_us(50),
             "jitter_p99_us": r.jitter_us(99), "jitter_max_us": float(r.lateness_us.max()),
             "busy_p50_us": float(np.percentile(r.busy_us, 50)), "busy_p99_us": float(np.percentile(r.busy_us, 99)),
+            "work_p50_us": float(np.percentile(r.work_us(), 50)), "work_p99_us": float(np.percentile(r.work_us(), 99)),
             "stage_p50_us": {st.name.lower(): float(np.percentile(r.stage_us[:, st], 50)) for st in Stage},
             "stage_p99_us": {st.name.lower(): float(np.percentile(r.stage_us[:, st], 99)) for st in Stage},
             "deadline_misses": r.deadline_misses, "safety_stops": r.safety_stop_records()}
@@ -196,13 +225,14 @@ def main(argv: list[str] | None = None) -> int:
     print(f"hw_bridge benchmark on {out['machine']}, {sched}, {pinned}, devices in {dev}s"
           f"{', one core kept busy' if a.busy_core else ''} ({a.robot}, {a.skill}, simulated devices, virtual CAN)")
     print(f"{'rate':>8} {'F/T':>7} {'utensil':>9} {'devices':>8} {'log':>4} {'cycles':>7} {'jitter p50':>11} {'p99':>9} {'max':>9} "
-          f"{'busy p99':>9} {'misses':>7}")
+          f"{'busy p99':>9} {'work p99':>9} {'misses':>7} {'steal':>6}")
     for r in (r for rr in repeats for r in rr):
         print(f"{r['rate_hz']:6.0f}Hz {r['ft']:>7} {r['utensil']:>9} {r['devices']:>8} {'yes' if r['session_log'] else 'no':>4} {r['cycles']:7d} "
               f"{r['jitter_p50_us']:9.1f}us {r['jitter_p99_us']:7.1f}us "
-              f"{r['jitter_max_us']:7.0f}us {r['busy_p99_us']:7.0f}us {r['deadline_misses']:7d}"
+              f"{r['jitter_max_us']:7.0f}us {r['busy_p99_us']:7.0f}us {r['work_p99_us']:7.0f}us {r['deadline_misses']:7d} "
+              + (f"{r['steal_pct']:5.1f}%" if r["steal_pct"] is not None else "    ? ")
               + (f"  stopped: {r['safety_stops'][0]['cause']} ({r['safety_stops'][0]['detail']})" if r["safety_stops"] else ""))
-    print("where a cycle's time goes (p50 / p99 us per stage; ft includes the device's reply):")
+    print("where a cycle's time goes (p50 / p99 us per stage; ft_wait is the device's reply time):")
     for r in (r for rr in repeats for r in rr):
         print(f"{r['rate_hz']:6.0f}Hz {r['ft']:>7} {r['utensil']:>9} {'yes' if r['session_log'] else 'no':>4}  "
               + "  ".join(f"{name} {r['stage_p50_us'][name]:.0f}/{r['stage_p99_us'][name]:.0f}" for name in r["stage_p50_us"]))

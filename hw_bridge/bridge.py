@@ -3,6 +3,12 @@
 python-can's Notifier thread dies on an unhandled bus error and tells nobody (the exception is
 only stored in ``notifier.exception``); listeners are not told about receive timeouts either.
 :meth:`BusEndpoint.bus_error` is the missing watchdog: the streamer polls it every cycle.
+
+While a stream runs the endpoint receives in the control loop instead (:meth:`take_over`): the
+Notifier thread stops, the loop reads the bus itself while it waits for the F/T reading and
+drains it once a cycle (:meth:`poll`), and the clients' waits pump the bus (their ``pump``). A
+second Python thread woken by every frame took the interpreter from the loop at every frame, and
+its hand-overs were most of the loop's decision time. :meth:`hand_back` restarts the Notifier.
 """
 from __future__ import annotations
 
@@ -37,8 +43,61 @@ class BusEndpoint:
         self.tx = 0
         self._lock = threading.Lock()
         self._hb = 0
-        rx_listeners = [self._dispatch] + ([log] if log is not None else [])
-        self.notifier = can.Notifier(bus, rx_listeners, timeout=notifier_timeout_s)
+        self._notifier_timeout_s = notifier_timeout_s
+        self.polling = False
+        self._rx_error: BaseException | None = None
+        self._closed = False
+        self.notifier = self._new_notifier()
+
+    def _new_notifier(self) -> can.Notifier:
+        # The log goes in as a plain function: Notifier.stop() stops its Listener objects, and
+        # the log must outlive the Notifiers of take_over / hand_back (its session closes it).
+        rx_listeners = [self._dispatch] + ([self._log_rx] if self.log is not None else [])
+        return can.Notifier(self.bus, rx_listeners, timeout=self._notifier_timeout_s)
+
+    def _log_rx(self, msg: can.Message) -> None:
+        assert self.log is not None
+        self.log.on_message_received(msg)
+
+    def take_over(self) -> None:
+        """Receive in the caller's thread from now on: stop the Notifier and let the clients'
+        waits pump the bus through :meth:`poll` (idempotent)."""
+        if self.polling or self._closed:
+            return
+        self.notifier.stop(timeout=1.0)
+        if self.notifier.exception is not None and self._rx_error is None:
+            self._rx_error = self.notifier.exception
+        self.polling = True
+        for c in self.clients:
+            if hasattr(c, "pump"):
+                c.pump = self.poll
+
+    def hand_back(self) -> None:
+        """Receive in a Notifier thread again (idempotent)."""
+        if not self.polling or self._closed:
+            return
+        for c in self.clients:
+            if hasattr(c, "pump"):
+                c.pump = None
+        self.polling = False
+        if self._rx_error is None:
+            self.notifier = self._new_notifier()
+
+    def poll(self, timeout_s: float = 0.0) -> None:
+        """Receive and dispatch frames: wait up to ``timeout_s`` for the first, then take every
+        frame already there. A receive error is kept (:meth:`bus_error` reports it) and ends
+        receiving, as it ends a Notifier thread."""
+        if self._rx_error is not None:
+            return
+        try:
+            msg = self.bus.recv(max(timeout_s, 0.0))
+            while msg is not None:
+                self._dispatch(msg)
+                if self.log is not None:
+                    self.log.on_message_received(msg)
+                msg = self.bus.recv(0.0)
+        except Exception as e:  # noqa: BLE001 - any receive failure is a bus fault for the monitor
+            self._rx_error = e
 
     def _dispatch(self, msg: can.Message) -> None:
         self.rx += 1
@@ -67,7 +126,12 @@ class BusEndpoint:
             self.tx += 1
 
     def bus_error(self) -> str | None:
-        """Text of a receive-thread failure, or None while the Notifier is healthy."""
+        """Text of a receive failure (of the Notifier thread, or of :meth:`poll`), or None while
+        receiving is healthy."""
+        if self._rx_error is not None:
+            return f"CAN receive failed: {self._rx_error!r}"
+        if self.polling:
+            return None
         n = self.notifier
         if n.exception is not None:
             return f"CAN receive thread died: {n.exception!r}"
@@ -85,5 +149,6 @@ class BusEndpoint:
 
     def close(self) -> None:
         """Stop the receive thread (idempotent)."""
+        self._closed = True
         if not self.notifier.stopped:
             self.notifier.stop(timeout=1.0)

@@ -19,8 +19,10 @@ class Clock(Protocol):
     def sleep_until(self, t_s: float) -> None:
         """Block until now() >= t_s."""
 
-    def wait(self, event: threading.Event, timeout_s: float) -> bool:
-        """Wait for an event for at most timeout_s of this clock; True if it was set."""
+    def wait(self, event: threading.Event, timeout_s: float, pump: Callable[[float], None] | None = None) -> bool:
+        """Wait for an event for at most timeout_s of this clock; True if it was set. With
+        ``pump`` (callable(timeout_s) that receives what sets the event, e.g. the bus endpoint's
+        poll) the waiting thread does the receiving itself."""
 
 
 class MonotonicClock:
@@ -45,8 +47,16 @@ class MonotonicClock:
         while time.monotonic() < t_s:
             time.sleep(0)
 
-    def wait(self, event: threading.Event, timeout_s: float) -> bool:
-        return event.wait(max(timeout_s, 0.0))
+    def wait(self, event: threading.Event, timeout_s: float, pump: Callable[[float], None] | None = None) -> bool:
+        if pump is None:
+            return event.wait(max(timeout_s, 0.0))
+        deadline = time.monotonic() + max(timeout_s, 0.0)
+        while not event.is_set():
+            rest = deadline - time.monotonic()
+            if rest <= 0:
+                return event.is_set()
+            pump(rest)
+        return True
 
 
 class SimClock:
@@ -78,14 +88,19 @@ class SimClock:
             self._t = t_s
         self._tick()
 
-    def wait(self, event: threading.Event, timeout_s: float) -> bool:
+    def wait(self, event: threading.Event, timeout_s: float, pump: Callable[[float], None] | None = None) -> bool:
         if event.is_set():
             return True
         self._tick()
-        # Replies cross a python-can Notifier thread: give them real time to arrive.
+        # Replies cross the bus (and without a pump a python-can Notifier thread): give them
+        # real time to arrive.
         deadline = time.monotonic() + self.real_wait_s
         while time.monotonic() < deadline:
-            if event.wait(0.0005):
+            if pump is not None:
+                pump(0.0005)
+                if event.is_set():
+                    return True
+            elif event.wait(0.0005):
                 return True
             self._tick()
         return event.is_set()

@@ -82,6 +82,9 @@ class FtClient:
         self.bias = np.zeros(6)
         self._lock = threading.Lock()
         self._event = threading.Event()
+        #: callable(timeout_s) that receives from the bus in the waiting thread (set by the
+        #: endpoint while a stream runs), or None: a Notifier thread receives.
+        self.pump: Callable[[float], None] | None = None
         self._pending_since: float | None = None
         self._r1: ati.GaugeReply1 | None = None
         self._seq = 0
@@ -155,8 +158,9 @@ class FtClient:
         return True
 
     def wait(self, timeout_s: float) -> bool:
-        """Wait for the outstanding request's reading; True if it completed."""
-        return self.clock.wait(self._event, timeout_s)
+        """Wait for the outstanding request's reading; True if it completed. With ``pump`` set
+        (the bus endpoint's poll while a stream runs) this thread receives the reply itself."""
+        return self.clock.wait(self._event, timeout_s, self.pump)
 
     def read_blocking(self, timeout_s: float = 0.1) -> FtReading:
         """Request and wait for one reading.
@@ -180,7 +184,7 @@ class FtClient:
         """
         self._counts_event.clear()
         self._send(ati.encode_request(self.ids, ati.OP_COUNTS_PER_UNIT))
-        if not self.clock.wait(self._counts_event, timeout_s) or self._counts is None:
+        if not self.clock.wait(self._counts_event, timeout_s, self.pump) or self._counts is None:
             raise ReplyTimeout(f"F/T board 0x{self.ids.base_id:02X} did not answer the counts-per-unit request")
         cf, ct = self._counts
         if (cf, ct) != (int(self.cal.counts_per_force), int(self.cal.counts_per_torque)):

@@ -62,11 +62,12 @@ class StreamConfig:
 class Stage(IntEnum):
     """The parts of a cycle, in order; a column of :attr:`StreamResult.stage_us`."""
 
-    FT = 0  # request the F/T reading and wait for it (the device's reply time is in here)
-    DECIDE = 1  # gather the inputs and let the stop monitor decide (and act on a stop)
-    SEND = 2  # the executor's setpoint to the arm and the utensil
-    RECORD = 3  # the cycle's record to the flight recorder and the session log's queue
-    HEARTBEAT = 4  # the bridge heartbeat (every heartbeat_period_s) and the loop's bookkeeping
+    FT_REQUEST = 0  # send the F/T request (and run the fault injection hook)
+    FT_WAIT = 1  # wait for the F/T reading: the device's reply time, the bridge is blocked
+    DECIDE = 2  # gather the inputs and let the stop monitor decide (and act on a stop)
+    SEND = 3  # the executor's setpoint to the arm and the utensil
+    RECORD = 4  # the cycle's record to the flight recorder and the session log's queue
+    HEARTBEAT = 5  # the bridge heartbeat (every heartbeat_period_s) and the loop's bookkeeping
 
 
 @dataclass
@@ -76,7 +77,8 @@ class StreamResult:
     the bridge's monotonic clock, ``t_run_s`` since the run's first cycle), the phase (and a
     safety stop's ``cause``, a :class:`StopCause`, and ``detail``); decisions: per cycle None or
     (cycle, StopKind, StopCause); stage_us: (K, len(Stage)) time of each part of each cycle, us
-    (the row sums to busy_us)."""
+    (the row sums to busy_us); the bridge's own work is busy_us less the F/T wait
+    (:meth:`work_us`)."""
 
     cycles: int = 0
     rate_hz: float = 0.0
@@ -89,6 +91,11 @@ class StreamResult:
     flight_records: list = field(default_factory=list)
     decisions: list = field(default_factory=list)
     completed: bool = False
+
+    def work_us(self) -> np.ndarray:
+        """(K,) the bridge's own work per cycle, us: the cycle's time less its wait for the F/T
+        reading (the device's time, during which the bridge is blocked)."""
+        return self.busy_us - self.stage_us[:, Stage.FT_WAIT] if len(self.busy_us) else self.busy_us
 
     def jitter_us(self, q: float) -> float:
         return float(np.percentile(self.lateness_us, q)) if len(self.lateness_us) else 0.0
@@ -189,9 +196,13 @@ class Streamer:
         # the switch interval (5 ms by default) before the loop gets it back: a tenth of the period.
         switch = sys.getswitchinterval()
         sys.setswitchinterval(min(switch, 0.1 * self.cfg.period_s))
+        # The loop receives the bus itself while it streams (no Notifier thread to hand every
+        # frame over to it): see BusEndpoint.take_over.
+        self.ep.take_over()
         try:
             return self._run()
         finally:
+            self.ep.hand_back()
             sys.setswitchinterval(switch)
             if gc_on:
                 gc.enable()
@@ -217,7 +228,10 @@ class Streamer:
                 self.on_cycle(k, t)
             # 1. F/T.
             self.ft.request()
+            w_req = perf()
             self.ft.wait(cfg.ft_wait_fraction * T)
+            if self.ep.polling:
+                self.ep.poll(0.0)  # the other frames of the cycle: heartbeats, encoders, STOP
             t_in = clock.now()
             w_ft = perf()
             # 2. Decide.
@@ -267,7 +281,7 @@ class Streamer:
                 next_hb = t + cfg.heartbeat_period_s
             w_end = perf()
             busy.append((w_end - wall0) * 1e6)
-            stages.append((w_ft - wall0, w_decide - w_ft, w_send - w_decide, w_record - w_send, w_end - w_record))
+            stages.append((w_req - wall0, w_ft - w_req, w_decide - w_ft, w_send - w_decide, w_record - w_send, w_end - w_record))
             k += 1
             if step.mode is DONE and t_done is None:
                 t_done = t

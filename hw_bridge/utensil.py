@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -59,6 +60,7 @@ class UtensilClient:
         self._pos = [0.0, 0.0]
         self.error: str | None = None
         self._heard = threading.Event()  # set by every heartbeat (arming waits on it)
+        self.pump: Callable[[float], None] | None = None  # see FtClient.pump
 
     def on_message(self, msg: can.Message) -> None:
         for i, n in enumerate(self.nodes):
@@ -108,7 +110,7 @@ class UtensilClient:
             # Heartbeats reach us through the bus's receive thread: give it (real) time to hand
             # them over before the clock moves on (a stepped clock would otherwise run out its
             # timeout before the thread has run once).
-            self.clock.wait(self._heard, 0.005)
+            self.clock.wait(self._heard, 0.005, self.pump)
             self.clock.sleep_until(self.clock.now() + 0.005)
         raise ReplyTimeout(f"utensil axes did not enter closed loop within {timeout_s} s: {self.status()}")
 

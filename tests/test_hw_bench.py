@@ -19,7 +19,7 @@ def test_bench_short_run_reports_jitter_misses_and_stop_latency(capsys):
         assert r["cycles"] > 0
         for k in ("jitter_p50_us", "jitter_p99_us", "jitter_max_us", "deadline_misses"):
             assert r[k] >= 0
-        stages = ["ft", "decide", "send", "record", "heartbeat"]
+        stages = ["ft_request", "ft_wait", "decide", "send", "record", "heartbeat"]
         assert list(r["stage_p50_us"]) == stages and list(r["stage_p99_us"]) == stages
         assert all(r["stage_p99_us"][s] >= r["stage_p50_us"][s] >= 0 for s in stages)
     lat = out["stop_latency"]
@@ -72,10 +72,10 @@ def test_bench_in_threads_with_a_busy_core_and_pinned(capsys):
 def test_targets_are_judged_over_the_repeats():
     from hw_bridge.bench import judge
 
-    def rows(j500, busy=200.0, misses=0, stop=None):
-        return [{"jitter_p99_us": 100.0, "deadline_misses": misses, "cycles": 10000, "busy_p99_us": 100.0,
+    def rows(j500, work=200.0, misses=0, stop=None):
+        return [{"jitter_p99_us": 100.0, "deadline_misses": misses, "cycles": 10000, "work_p99_us": 100.0,
                  "safety_stops": []},
-                {"jitter_p99_us": j500, "deadline_misses": 0, "cycles": 5000, "busy_p99_us": busy,
+                {"jitter_p99_us": j500, "deadline_misses": 0, "cycles": 5000, "work_p99_us": work,
                  "safety_stops": [stop] if stop else []}]
 
     good = [rows(150.0)] * 4 + [rows(400.0)]  # one run of five above 200 us, none above 500 us
@@ -84,6 +84,15 @@ def test_targets_are_judged_over_the_repeats():
     assert not judge([rows(150.0)] * 4 + [rows(600.0)], 0.5, False)["jitter_500hz_all_runs"]
     assert "jitter_500hz_most_runs" not in judge(good, 0.5, busy_core=True)  # loaded: only the 500 us bound
     assert not judge([rows(150.0, misses=11)] * 2 + [rows(150.0)] * 3, 0.5, False)["misses_1khz"]
-    assert not judge([rows(150.0, busy=301.0)] + [rows(150.0)] * 4, 0.5, False)["busy_500hz"]
+    assert not judge([rows(150.0, work=301.0)] + [rows(150.0)] * 4, 0.5, False)["work_500hz"]
     assert not judge([rows(150.0, stop={"cause": "overrun"})] + [rows(150.0)] * 4, 0.5, False)["no_safety_stop_500hz"]
     assert not judge(good, 2.5, False)["stop_latency"]
+
+
+def test_steal_time_is_the_share_of_the_eighth_counter():
+    from hw_bridge.bench import cpu_times, steal_pct
+
+    assert steal_pct([0] * 10, [10, 0, 5, 60, 0, 0, 5, 20, 0, 0]) == pytest.approx(20.0)
+    assert steal_pct(None, [1] * 10) is None and steal_pct([0] * 10, [0] * 10) is None
+    now = cpu_times()
+    assert now is None or (len(now) >= 8 and all(v >= 0 for v in now))

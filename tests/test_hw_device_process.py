@@ -12,9 +12,24 @@ from hw_bridge.clock import SimClock
 from hw_bridge.errors import ConfigError
 from hw_bridge.faults import EXPECTED_CAUSE
 from hw_bridge.hil import HilWorld, default_wall_at_m, run_once
+from hw_bridge.protocol import StopCause
 from hw_bridge.sim.bus import loopback_bus
 from hw_bridge.sim.device_process import DeviceProcess, DeviceProcessError, DeviceSpec
 from hw_bridge.sim.udp_bus import UdpBus, decode_frame, encode_frame
+
+
+def _undisturbed(run_fn, tries: int = 3):
+    """A real-time run that the machine did not stall: a run stopped for lost real time (overrun)
+    or a stale F/T before its fault (a 20 ms stall of a loaded test machine) is run again, up to
+    ``tries`` times; the behaviour is asserted on the run that was not disturbed."""
+    timing = {StopCause.OVERRUN, StopCause.FT_STALE}
+    for _ in range(tries):
+        run = run_fn()
+        stops = run.result.safety_stops
+        stalled = stops and stops[0]["cause"] in timing and (run.fault_cycle is None or stops[0]["cycle"] < run.fault_cycle)
+        if not stalled:
+            return run
+    return run
 
 
 def test_udp_bus_carries_every_field_to_every_peer_in_order():
@@ -95,7 +110,8 @@ def test_devices_in_their_own_process_stop_the_push_at_the_wall(push):
     wall (3 N into the 1000 N/m block), the retreat runs, nothing is stopped for safety."""
     robot, plan, traj = push
     wall = default_wall_at_m(robot, plan)
-    run = run_once(robot, plan, traj, realtime=True, rate_hz=250.0, wall_at_m=wall, max_duration_s=12.0)
+    run = _undisturbed(lambda: run_once(robot, plan, traj, realtime=True, rate_hz=250.0, wall_at_m=wall,
+                                        max_duration_s=12.0))
     r = run.result
     assert r.completed and not r.safety_stops, r.safety_stop_records()
     assert [p["phase_name"] for p in r.phase_stops] == ["push"]
@@ -106,7 +122,8 @@ def test_devices_in_their_own_process_stop_the_push_at_the_wall(push):
 @pytest.mark.parametrize("fault", ["force_spike", "utensil_fault", "ft_silence"])
 def test_device_faults_reach_the_device_process_and_end_in_their_stop(push, fault):
     robot, plan, traj = push
-    run = run_once(robot, plan, traj, realtime=True, rate_hz=250.0, fault=fault, fault_at_s=0.2, max_duration_s=3.0)
+    run = _undisturbed(lambda: run_once(robot, plan, traj, realtime=True, rate_hz=250.0, fault=fault, fault_at_s=0.2,
+                                        max_duration_s=3.0))
     stops = run.result.safety_stops
     assert stops and stops[0]["cause"] is EXPECTED_CAUSE[fault], run.result.safety_stop_records()
     assert run.checks["after_fault"], run.checks

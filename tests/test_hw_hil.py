@@ -56,6 +56,7 @@ def test_push_meets_the_wall_ends_the_phase_and_retreats(push, nominal):
     # every cycle's time is split into its stages (the bench's "where the time goes")
     assert r.stage_us.shape == (r.cycles, len(Stage)) and np.all(r.stage_us >= 0)
     assert np.allclose(r.stage_us.sum(axis=1), r.busy_us, rtol=1e-9, atol=1e-3)
+    assert np.all(r.work_us() <= r.busy_us) and np.allclose(r.work_us(), r.busy_us - r.stage_us[:, Stage.FT_WAIT])
 
 
 def test_same_wall_with_a_recorded_wrench_series(push, nominal):
