@@ -19,6 +19,7 @@ import mpm
 from mpm.materials import Cone, DruckerPrager
 
 DX = 0.0025
+X_END = 0.036  # m: where the push of the rim check ends, 9 mm short of the rim's inner face
 RUN = 0.3  # s: both flows stop within ~0.25 s (checked at 0.5 s: no further change)
 
 
@@ -93,3 +94,45 @@ def test_a_slumped_heap_stops_at_or_below_its_friction_angle_and_follows_it():
     for phi, angle in angles.items():
         assert phi - 10.0 < angle < phi + 1.0, angles
     assert angles[40.0] - angles[20.0] > 8.0, angles
+
+
+def _push_rice_toward_the_rim(rim_height_m: float) -> float:
+    """Share of a rice mound (the preset, 24 x 24 x 18 mm) that ends past the rim's inner face
+    (on the rim or beyond it) after a fork pushes it along +x to X_END (a push that does not
+    stop on force)."""
+    import skills
+    from skills.geometry import tine_frame
+
+    q = tine_frame((0, 0, -1), (0, 1, 0))  # tines down, face normal +x: a pusher
+    plate = skills.Plate(radius_m=0.045, rim_height_m=rim_height_m)
+    z = 0.003
+
+    def phase(name, t, pos, contact=False):
+        n = len(t)
+        return skills.Phase(name, np.asarray(t, float), np.asarray(pos, float), np.tile(q, (n, 1)), np.zeros(n),
+                            np.zeros(n), 40.0, None, contact)
+
+    plan = skills.SkillPlan("push_pos_x", (
+        phase("approach", [0.0, 0.05], [[-0.005, 0, 0.03], [-0.005, 0, z]]),
+        phase("push", [0.06, 0.66], [[-0.005, 0, z], [X_END, 0, z]], contact=True),
+        phase("retreat", [0.7, 0.8], [[X_END, 0, z], [X_END, 0, 0.05]]),
+    ), plate=plate)
+    s = mpm.Scene(lower=(-0.03, -0.04, -0.03), upper=(0.09, 0.04, 0.06), dx=0.004)
+    rice = s.add_food(mpm.foods.get("rice"), (0.0, -0.012, 0.0005), (0.024, 0.012, 0.0185))
+    s.add_plate(plate, friction=0.5)
+    s.add_fork(plan, friction=0.3)
+    s.run(1.0)
+    x = s.positions(rice)
+    return float((np.hypot(x[:, 0], x[:, 1]) > plate.radius_m).mean())
+
+
+@pytest.mark.slow
+def test_a_pushed_rice_mound_stays_behind_a_high_rim_and_spills_over_a_low_one():
+    """The paper's second failure (its Fig. 5c): granular food pushed against the wall of the
+    plate spills over it. An 18 mm mound pushed toward a 20 mm rim heaps against it and stays
+    inside (a percent or two of the grains end within the wall's 4 mm grid cell); toward a 4 mm
+    rim a sixth of it goes onto the rim and over."""
+    kept = _push_rice_toward_the_rim(0.02)
+    spilled = _push_rice_toward_the_rim(0.004)
+    assert kept < 0.03, kept
+    assert spilled > 0.08, spilled
