@@ -8,6 +8,7 @@ import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import can
 import numpy as np
 
 from . import ati
@@ -105,6 +106,7 @@ class HilWorld:
         self.arm: MujocoArm | UdpArm
         servos: list[SimServo] = []
         netft_link: tuple | None = None  # (udp port, tcp port, counts per force, counts per torque)
+        self.monitor_bus: can.BusABC | None
         if device_process:
             # A passive node that keeps every frame for the stop latency on the bus.
             self.monitor_bus = UdpBus() if bus_monitor else None

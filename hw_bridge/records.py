@@ -88,7 +88,8 @@ class FlightRecorder:
         self.buffer: deque = deque(maxlen=max(1, int(round(rate_hz * seconds))))
         self.dumps: list[Path] = []
 
-    def add(self, record: dict) -> None:
+    def add(self, record) -> None:
+        """Keep a cycle record: a dict, or a record with ``to_dict`` (converted when dumped)."""
         self.buffer.append(record)
 
     def dump(self, directory: Path, cycle: int, cause: StopCause, writer: BackgroundWriter | None = None) -> Path:

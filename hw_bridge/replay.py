@@ -92,7 +92,7 @@ class _FrameClock:
     def sleep_until(self, t_s: float) -> None:
         raise RuntimeError("a replay only decodes logged frames: it does not wait")
 
-    def wait(self, event: threading.Event, timeout_s: float) -> bool:
+    def wait(self, event: threading.Event, timeout_s: float, pump=None) -> bool:
         raise RuntimeError("a replay only decodes logged frames: it does not wait")
 
 

@@ -27,7 +27,7 @@ class LoopbackBus(VirtualBus):
         # a socket's receive buffer that never fills in a test) does neither.
         with virtual.channels_lock:
             i = next(i for i, q in enumerate(self.channel) if q is self.queue)
-            self.queue = self.channel[i] = queue.SimpleQueue()  # type: ignore[assignment]
+            self.queue = self.channel[i] = queue.SimpleQueue()  # type: ignore[assignment,call-overload]
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         self._check_if_open()

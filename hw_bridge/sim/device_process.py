@@ -143,13 +143,14 @@ def _serve(spec: DeviceSpec, conn) -> None:
 
         source = wrench_source(robot, spec.plan, q_full, spec.ft_source, spec.wall_at_m, spec.ft_tip_path_m)
         bus = UdpBus(peers=spec.peers)
-        netft = None
+        netft: SimNetFt | None = None
+        ft_sim: SimNetFt | SimFtSensor
+        nodes: list = [*axes, arm]
         if spec.ft_backend is FtBackend.NETFT:
             ft_sim = netft = SimNetFt(source, now=clock.now, seed=spec.seed).start()
-            nodes = [*axes, arm]
         else:
             ft_sim = SimFtSensor(source, nano25_like_calibration(), AtiIds(), seed=spec.seed)
-            nodes = [ft_sim, *axes, arm]
+            nodes.insert(0, ft_sim)
         runner = DeviceRunner(bus, nodes, clock)
         server = _ArmServer(arm, clock)
         runner.start()
@@ -181,10 +182,10 @@ def _serve(spec: DeviceSpec, conn) -> None:
                           "utensil_setpoints": [a.setpoints for a in axes]}))
 
 
-_CTX: multiprocessing.context.BaseContext | None = None
+_CTX: multiprocessing.context.ForkServerContext | None = None
 
 
-def _context() -> multiprocessing.context.BaseContext:
+def _context() -> multiprocessing.context.ForkServerContext:
     global _CTX
     if _CTX is None:
         _CTX = multiprocessing.get_context("forkserver")
