@@ -34,7 +34,7 @@ from .sim.netft import SimNetFt
 from .sim.odrive import SimOdriveAxis
 from .sim.runner import DeviceRunner
 from .sim.udp_bus import UdpBus
-from .sim.wrench import push_direction, wrench_source
+from .sim.wrench import check_wrench_source, push_direction, wrench_source
 from .stop_logic import MonitorConfig, StopMonitor
 from .streamer import StreamConfig, Streamer, StreamResult
 from .utensil import UtensilClient
@@ -108,6 +108,7 @@ class HilWorld:
         netft_link: tuple | None = None  # (udp port, tcp port, counts per force, counts per torque)
         self.monitor_bus: can.BusABC | None
         if device_process:
+            check_wrench_source(ft_source, ft_tip_path_m)  # here: a bad source is the caller's ConfigError
             # A passive node that keeps every frame for the stop latency on the bus.
             self.monitor_bus = UdpBus() if bus_monitor else None
             inner = UdpBus(peers=[self.monitor_bus.port] if self.monitor_bus is not None else [])

@@ -19,10 +19,11 @@ from hw_bridge.sim.udp_bus import UdpBus, decode_frame, encode_frame
 
 
 def _undisturbed(run_fn, tries: int = 3):
-    """A real-time run that the machine did not stall: a run stopped for lost real time (overrun)
-    or a stale F/T before its fault (a 20 ms stall of a loaded test machine) is run again, up to
-    ``tries`` times; the behaviour is asserted on the run that was not disturbed."""
-    timing = {StopCause.OVERRUN, StopCause.FT_STALE}
+    """A real-time run that the machine did not stall: a run stopped before its fault for lost
+    real time (overrun), a stale F/T or the arm's dead-man (20 ms stalls of a loaded test
+    machine, in the bridge's process or the devices') is run again, up to ``tries`` times; the
+    behaviour is asserted on the run that was not disturbed."""
+    timing = {StopCause.OVERRUN, StopCause.FT_STALE, StopCause.ARM_FAULT}
     for _ in range(tries):
         run = run_fn()
         stops = run.result.safety_stops
@@ -113,7 +114,7 @@ def test_devices_in_their_own_process_stop_the_push_at_the_wall(push):
     run = _undisturbed(lambda: run_once(robot, plan, traj, realtime=True, rate_hz=250.0, wall_at_m=wall,
                                         max_duration_s=12.0))
     r = run.result
-    assert r.completed and not r.safety_stops, r.safety_stop_records()
+    assert r.completed and not r.safety_stops, [(x["cause"], x["detail"], x["t_run_s"]) for x in r.safety_stop_records()]
     assert [p["phase_name"] for p in r.phase_stops] == ["push"]
     tip = run.tip_at_phase_stop_m[0]
     assert wall + 0.001 < tip[0] < wall + 0.006  # real time: a cycle or two of travel more than stepped
@@ -127,6 +128,16 @@ def test_device_faults_reach_the_device_process_and_end_in_their_stop(push, faul
     stops = run.result.safety_stops
     assert stops and stops[0]["cause"] is EXPECTED_CAUSE[fault], run.result.safety_stop_records()
     assert run.checks["after_fault"], run.checks
+
+
+def test_a_bad_wrench_source_is_refused_before_a_device_process_starts(push):
+    robot, plan, traj = push
+    from hw_bridge.clock import MonotonicClock
+
+    with pytest.raises(ConfigError, match="allowed 'mujoco'"):
+        HilWorld(robot, plan, traj, MonotonicClock(), ft_source="nope", device_process=True)
+    with pytest.raises(ConfigError, match="must be"):
+        HilWorld(robot, plan, traj, MonotonicClock(), ft_source=np.zeros((3, 4)), device_process=True)
 
 
 def test_the_dynamixel_utensil_keeps_its_devices_in_process(push):

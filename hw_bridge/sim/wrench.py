@@ -295,6 +295,24 @@ def synthesize_wall_push_series(robot, trajectory, plan, wall_at_m: float, stiff
     return out
 
 
+def check_wrench_source(ft_source, ft_tip_path_m: np.ndarray | None = None) -> None:
+    """The checks of :func:`wrench_source` that need no robot (the HIL runs them before it
+    starts a device process, so a bad source is a ConfigError, not a child that fails).
+
+    Raises:
+        ConfigError: an unknown ``ft_source`` name, a tip path with a source that is no series,
+            or a series (and path) of the wrong shape.
+    """
+    if ft_tip_path_m is not None and (isinstance(ft_source, str) or callable(ft_source)):
+        raise ConfigError("ft_tip_path_m goes with a recorded (K, 7) wrench series, not with "
+                          f"ft_source {ft_source!r}")
+    if isinstance(ft_source, str):
+        if ft_source != "mujoco":
+            raise ConfigError(f"ft_source {ft_source!r}: allowed 'mujoco' or a recorded (K, 7) wrench series")
+    elif not callable(ft_source):
+        RecordedWrench(ft_source, ft_tip_path_m, (lambda: np.zeros(3)) if ft_tip_path_m is not None else None)
+
+
 def wrench_source(robot, plan, q_full: Callable[[], np.ndarray], ft_source="mujoco", wall_at_m: float | None = None,
                   ft_tip_path_m: np.ndarray | None = None) -> Callable[[float], np.ndarray]:
     """The simulated F/T sensor's source for a HIL run: ``ft_source`` "mujoco" (a
@@ -305,14 +323,10 @@ def wrench_source(robot, plan, q_full: Callable[[], np.ndarray], ft_source="mujo
     Raises:
         ConfigError: an unknown ``ft_source`` name, or a tip path with a source that is no series.
     """
-    if ft_tip_path_m is not None and (isinstance(ft_source, str) or callable(ft_source)):
-        raise ConfigError("ft_tip_path_m goes with a recorded (K, 7) wrench series, not with "
-                          f"ft_source {ft_source!r}")
+    check_wrench_source(ft_source, ft_tip_path_m)
     if callable(ft_source) and not isinstance(ft_source, str):
         return ft_source
     if isinstance(ft_source, str):
-        if ft_source != "mujoco":
-            raise ConfigError(f"ft_source {ft_source!r}: allowed 'mujoco' or a recorded (K, 7) wrench series")
         d = push_direction(plan) if wall_at_m is not None else np.array([1.0, 0.0])
         return MujocoContactWrench(robot, q_full, wall_at_m, d)
     tip = None
