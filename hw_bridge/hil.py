@@ -28,13 +28,14 @@ from .protocol import STOP_ID
 from .records import TARE_FILE, FlightRecorder, SessionLog
 from .sim.bus import loopback_bus
 from .sim.device_process import DeviceProcess, DeviceSpec
+from .sim.devices import build_devices
 from .sim.dynamixel import SimServo, fake_port_handler, servo_pair
 from .sim.ft import SimFtSensor
 from .sim.netft import SimNetFt
 from .sim.odrive import SimOdriveAxis
 from .sim.runner import DeviceRunner
 from .sim.udp_bus import UdpBus
-from .sim.wrench import check_wrench_source, push_direction, wrench_source
+from .sim.wrench import check_wrench_source, push_direction
 from .stop_logic import MonitorConfig, StopMonitor
 from .streamer import StreamConfig, Streamer, StreamResult
 from .utensil import UtensilClient
@@ -127,23 +128,15 @@ class HilWorld:
             # node costs every sender a copy and a thread wake-up per frame, so it is optional.
             self.monitor_bus = loopback_bus(ch) if bus_monitor else None
             self.bridge_bus = FaultyBus(loopback_bus(ch), clock, bus_fault)
-            arm = self.arm = MujocoArm(robot, clock, q0=q0[:n_arm])
             if self.utensil_backend is UtensilBackend.DYNAMIXEL:
-                self.axes = servos = servo_pair((float(q0[n_arm]), float(q0[n_arm + 1])), t0_s=clock.now())
-            else:
-                self.axes = [SimOdriveAxis(1, pos_rad=float(q0[n_arm])), SimOdriveAxis(2, pos_rad=float(q0[n_arm + 1]))]
+                servos = servo_pair((float(q0[n_arm]), float(q0[n_arm + 1])), t0_s=clock.now())
+            dev = build_devices(robot, plan, q0, clock, ft_source, wall_at_m, ft_tip_path_m, self.ft_backend, seed,
+                                self.cal, self.ids, axes=servos or None)
+            self.arm, self.axes, self.ft_sim = dev.arm, dev.axes, dev.ft_sim
             self.axis_heartbeat_period_s = getattr(self.axes[0], "heartbeat_period_s", 0.0)
-            can_axes = [a for a in self.axes if isinstance(a, SimOdriveAxis)]
-            axes = self.axes
-            q_full = lambda: np.concatenate([arm.read_state().q, [a.pos_rad for a in axes]])  # noqa: E731
-            source = wrench_source(robot, plan, q_full, ft_source, wall_at_m, ft_tip_path_m)
-            if self.ft_backend is FtBackend.NETFT:
-                netft_sim = self.ft_sim = SimNetFt(source, now=clock.now, seed=seed).start()
-                netft_link = (netft_sim.udp_port, netft_sim.tcp_port, netft_sim.cpf, netft_sim.cpt)
-                self.runner = DeviceRunner(self.dev_bus, [*can_axes, arm], clock)
-            else:
-                self.ft_sim = SimFtSensor(source, self.cal, self.ids, seed=seed)
-                self.runner = DeviceRunner(self.dev_bus, [self.ft_sim, *can_axes, arm], clock)
+            if isinstance(dev.ft_sim, SimNetFt):
+                netft_link = (dev.ft_sim.udp_port, dev.ft_sim.tcp_port, dev.ft_sim.cpf, dev.ft_sim.cpt)
+            self.runner = DeviceRunner(self.dev_bus, dev.bus_nodes, clock)
         self._netft_link = netft_link
         self.session: SessionLog | None = None
         self.log_dir = Path(log_dir) if log_dir is not None else None

@@ -117,40 +117,25 @@ def _serve(spec: DeviceSpec, conn) -> None:
     """The child: build the devices, report their ports, apply faults until told to end."""
     import robots
 
-    from ..arm.mujoco_arm import MujocoArm
     from ..ati import AtiIds, nano25_like_calibration
     from ..clock import MonotonicClock
     from ..faults import apply_device_fault
-    from .ft import SimFtSensor
+    from .devices import build_devices
     from .netft import SimNetFt
-    from .odrive import SimOdriveAxis
     from .runner import DeviceRunner
     from .udp_bus import UdpBus
-    from .wrench import wrench_source
 
     try:
         # a bridge pinned to a CPU (the bench's --pin-cpu) leaves the devices every CPU
         os.sched_setaffinity(0, range(os.cpu_count() or 1))
         clock = MonotonicClock()
         robot = robots.load(spec.robot_name)
-        n = robot.n_arm
-        q0 = np.asarray(spec.q0, float)
-        arm = MujocoArm(robot, clock, q0=q0[:n])
-        axes = [SimOdriveAxis(1, pos_rad=float(q0[n])), SimOdriveAxis(2, pos_rad=float(q0[n + 1]))]
-
-        def q_full() -> np.ndarray:
-            return np.concatenate([arm.read_state().q, [a.pos_rad for a in axes]])
-
-        source = wrench_source(robot, spec.plan, q_full, spec.ft_source, spec.wall_at_m, spec.ft_tip_path_m)
+        dev = build_devices(robot, spec.plan, np.asarray(spec.q0, float), clock, spec.ft_source, spec.wall_at_m,
+                            spec.ft_tip_path_m, spec.ft_backend, spec.seed, nano25_like_calibration(), AtiIds())
+        arm, axes, ft_sim = dev.arm, dev.axes, dev.ft_sim
+        netft = ft_sim if isinstance(ft_sim, SimNetFt) else None
         bus = UdpBus(peers=spec.peers)
-        netft: SimNetFt | None = None
-        ft_sim: SimNetFt | SimFtSensor
-        nodes: list = [*axes, arm]
-        if spec.ft_backend is FtBackend.NETFT:
-            ft_sim = netft = SimNetFt(source, now=clock.now, seed=spec.seed).start()
-        else:
-            ft_sim = SimFtSensor(source, nano25_like_calibration(), AtiIds(), seed=spec.seed)
-            nodes.insert(0, ft_sim)
+        nodes = dev.bus_nodes
         runner = DeviceRunner(bus, nodes, clock)
         server = _ArmServer(arm, clock)
         runner.start()
