@@ -262,9 +262,15 @@ def table(frames: list[dict], s: dict) -> str:
     return "\n".join(lines)
 
 
+#: Fill colours (BGR) of the instances paired with an item in :func:`picture`: no red, which marks
+#: the spurious ones.
+_OVERLAY_BGR = ((60, 200, 60), (230, 160, 40), (40, 200, 230), (200, 80, 200), (160, 230, 120), (230, 230, 80))
+
+
 def picture(f: dict, frame: RealFrame, path: Path) -> None:
     """An overlay: annotated items (green boxes), plate outlines (blue), fork (red box), the
-    instances found (filled, labelled; spurious ones in red) and the estimated plate edge (yellow)."""
+    instances found (each filled in a colour of its own and outlined in white, so a merge or a
+    split shows; spurious ones in red), labelled, and the estimated plate edge (yellow)."""
     import cv2
 
     from .observation import load_rgb
@@ -273,11 +279,13 @@ def picture(f: dict, frame: RealFrame, path: Path) -> None:
     img = np.ascontiguousarray(load_rgb(frame.rgb_path)[..., ::-1])
     if obs is not None:
         over = img.copy()
+        for k, (i, row) in enumerate(zip(inst, f["instances"], strict=True)):
+            over[i.mask] = _OVERLAY_BGR[k % len(_OVERLAY_BGR)] if row["where"] == "item" else (40, 40, 230)
+        img = cv2.addWeighted(over, 0.45, img, 0.55, 0)
         for i, row in zip(inst, f["instances"], strict=True):
-            col = (60, 200, 60) if row["where"] == "item" else (40, 40, 230)
-            over[i.mask] = col
+            cs, _ = cv2.findContours(i.mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+            cv2.drawContours(img, cs, -1, (255, 255, 255), 1)
             cv2.putText(img, i.label[:10], tuple(row["centre_px"]), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1)
-        img = cv2.addWeighted(over, 0.35, img, 0.65, 0)
         est = obs.plate_frame
         assert est is not None  # the bench gives no pose: it was estimated
         Ti = np.linalg.inv(np.asarray(obs.camera_pose))

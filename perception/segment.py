@@ -644,6 +644,16 @@ MERGE_SEPARATION = 1.5
 SMALL_PIECE_M2 = 4e-4
 #: Two pieces whose union fills at least this share of its convex hull are one item.
 MERGE_SOLIDITY = 0.95
+#: Heights are compared across a boundary after each side's slope is taken out: an item lying
+#: on another (a pancake on a pancake) steps up by its thickness, smeared over a few pixels by
+#: the depth camera, while a tilted or domed item's surface runs on across a boundary of its
+#: texture. A step of more than this keeps two pieces apart, m.
+DISCONTINUITY_M = 0.0015
+#: A step of the side medians alone (:func:`_step`, STEP_BAND_M each side) keeps pieces apart
+#: only where the step with the slopes taken out is at least this, m: across a texture boundary
+#: of one tilted item the medians differ by its slope times the band and nothing is left once the
+#: slope is out; a tall item's steep wall, whose line fit is poor, still leaves more.
+SLOPE_STEP_M = 0.0005
 
 
 def _solidity(m: np.ndarray) -> float:
@@ -751,6 +761,34 @@ def _step(a: np.ndarray, b: np.ndarray, border: np.ndarray, height: np.ndarray, 
     return abs(float(np.median(ha)) - float(np.median(hb)))
 
 
+def _discontinuity(a: np.ndarray, b: np.ndarray, height: np.ndarray, band: int) -> float:
+    """Height step between adjacent pieces ``a`` and ``b`` with each side's slope taken out, m.
+
+    On each side, the median height of the pixels 1 .. 2 ``band`` px from the other piece, per
+    pixel of distance; a line through the outer half (the camera smears a step over the inner
+    pixels) is carried to the boundary, and the two lines' heights there are compared. 0 where
+    a side has too few heights to fit."""
+    import cv2
+
+    ends = []
+    for side, other in ((a, b), (b, a)):
+        dist = cv2.distanceTransform((~other).astype(np.uint8), cv2.DIST_L2, 3)
+        near = side & (height > 0) & (dist < 2 * band + 0.5)
+        d = np.rint(dist[near]).astype(int)
+        z = height[near]
+        xs, ys = [], []
+        for k in range(max(2, band // 2), 2 * band + 1):
+            zk = z[d == k]
+            if zk.size >= 3:
+                xs.append(k)
+                ys.append(float(np.median(zk)))
+        if len(xs) < 3:
+            return 0.0
+        _slope, at0 = np.polyfit(np.asarray(xs, float), np.asarray(ys), 1)
+        ends.append(float(at0))
+    return abs(ends[0] - ends[1])
+
+
 def _merge_pieces(pieces: list[np.ndarray], cores: list[np.ndarray], L: np.ndarray, height: np.ndarray,
                   valley: np.ndarray, m_per_px: float) -> list[np.ndarray]:
     """Join adjacent pieces that are one item (see MERGE_LOG_RGB, SMALL_PIECE_M2, ENCLOSED_SHARE),
@@ -781,8 +819,9 @@ def _merge_pieces(pieces: list[np.ndarray], cores: list[np.ndarray], L: np.ndarr
                 # both sides of the boundary: the same evidence whichever piece is a
                 ring = cv2.dilate(pieces[b].astype(np.uint8), kernel).astype(bool) & ~pieces[b]
                 both = border | (ring & pieces[a])
-                ridge = (float(np.median(valley[both])) > 0.5 * VALLEY_M
-                         or _step(pieces[a], pieces[b], both, height, band) > 0.5 * VALLEY_M)
+                disc = _discontinuity(pieces[a], pieces[b], height, band)
+                ridge = (float(np.median(valley[both])) > 0.5 * VALLEY_M or disc > DISCONTINUITY_M
+                         or (_step(pieces[a], pieces[b], both, height, band) > 0.5 * VALLEY_M and disc > SLOPE_STEP_M))
                 # a highlight or a patch of another colour set into an item is surrounded by it
                 inside = (ring & pieces[a]).sum() >= ENCLOSED_SHARE * max(1, int(ring.sum()))
                 # one item of two colours (a tomato, a hot dog) is one convex outline; two

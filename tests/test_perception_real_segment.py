@@ -262,3 +262,66 @@ def test_missing_depth_in_blobs_does_not_join_or_lose_items(dev_scores):
     f = _score(fr, depth=depth)
     assert f["found"] >= dev_scores[fr.name]["found"] - 1
     assert f["on_fork"] == 0
+
+
+def _pieces_of_a_height_field(height, split_col, mm_per_px=0.8, seed=0):
+    """Two pieces of a round region (radius 32 px) cut along a wavy line near column
+    ``split_col``, on a uniform colour with camera-like noise, for ``_merge_pieces``."""
+    rng = np.random.default_rng(seed)
+    h, w = height.shape
+    v, u = np.mgrid[0:h, 0:w]
+    region = np.hypot(u - w / 2, v - h / 2) <= 32
+    line = split_col + 3 * np.sin(v / 5.0)
+    a, b = region & (u < line), region & (u >= line)
+    L = np.log(np.full((h, w, 3), (180.0, 150.0, 110.0)) + rng.normal(0, 3, (h, w, 3)).clip(-170, 70) + 12.0)
+    L = L.astype(np.float32)
+    valley = np.zeros((h, w), np.float32)
+    return [a, b], L, np.where(region, height, 0.0).astype(np.float32), valley, mm_per_px / 1000
+
+
+def test_one_tilted_item_split_along_its_texture_is_joined_again():
+    from perception.segment import _merge_pieces
+
+    # an item tilted by 30 deg (0.46 mm of height per 0.8 mm pixel): across a boundary of its
+    # texture the two sides' median heights differ by the slope times the band, ~2.3 mm, though
+    # its surface runs on without a step
+    h, w = 80, 80
+    v, u = np.mgrid[0:h, 0:w]
+    height = 0.012 + 0.00046 * (u - w / 2)
+    pieces, L, hv, valley, mpp = _pieces_of_a_height_field(height, 40)
+    out = _merge_pieces(pieces, [p.copy() for p in pieces], L, hv, valley, mpp)
+    assert len(out) == 1
+
+
+def test_one_item_lying_on_another_of_its_colour_stays_two():
+    import cv2
+
+    from perception.segment import _merge_pieces, _solidity
+
+    # a pancake lying on the edge of another of the same colour, so tilted away from it: its edge
+    # steps up by 3 mm, smeared over several pixels by the depth camera (sigma 2 px), and its top
+    # falls away from there, so the two sides' median heights by the boundary hardly differ
+    h, w = 80, 80
+    v, u = np.mgrid[0:h, 0:w]
+    line = 44 + 3 * np.sin(v / 5.0)
+    height = 0.010 - 0.00025 * (u - w / 2) + np.where(u >= line, 0.003, 0.0)
+    height = cv2.GaussianBlur(height.astype(np.float32), (0, 0), 2.0)
+    pieces, L, hv, valley, mpp = _pieces_of_a_height_field(height, 44)
+    # one convex outline and the same colour: only the step says they are two
+    assert _solidity(pieces[0] | pieces[1]) >= 0.95
+    out = _merge_pieces(pieces, [p.copy() for p in pieces], L, hv, valley, mpp)
+    assert len(out) == 2
+
+
+def test_two_stacked_pancakes_are_two_and_a_potato_is_one_on_the_real_frames(dev_scores):
+    # plate_2: a toy pancake lying on another (same colour, one step of height between them);
+    # plate_5: a baked potato with its butter, one item though its colour changes
+    f = dev_scores["teleoped_above_plate_2"]
+    back, front = (i for i in _frames()["teleoped_above_plate_2"].items if i.name.startswith("pancake"))
+    at = [[k for k, i in enumerate(f["_inst"]) if i.mask[int(it.center_px[1]), int(it.center_px[0])]] for it in (back, front)]
+    assert len(at[0]) == 1 and len(at[1]) == 1 and at[0] != at[1]
+    f = dev_scores["teleoped_above_plate_5"]
+    potato = next(i for i in _frames()["teleoped_above_plate_5"].items if "potato" in i.name)
+    u0, v0, u1, v1 = (int(x) for x in potato.bbox_px)
+    inside = [i for i in f["_inst"] if i.mask[v0:v1, u0:u1].sum() > 0.5 * i.area_px]
+    assert len(inside) == 1
