@@ -21,10 +21,11 @@ K = perception.intrinsics_matrix(614.5933, 614.6915, 312.1359, 223.7083)
 
 
 def _dished_plate(eye, boxes, floor_r=0.07, rim_r=0.115, rim_h=0.02, foot=0.008, size=(320, 240),
-                  hole_share=0.0, seed=0, plate_rgb=(235, 235, 230), colours=None, discs=False, paint=()):
+                  hole_share=0.0, seed=0, plate_rgb=(235, 235, 230), colours=None, discs=False, paint=(), domes=False):
     """Depth and colour of a dished plate: a floor disc at z = 0 out to ``floor_r``, a slope rising
     to ``rim_h`` at ``rim_r``, a table ``foot`` below the floor beyond; food boxes
-    (cx, cy, sx, sy, h) on it (ellipses inscribed in them with ``discs``), coloured ``colours``.
+    (cx, cy, sx, sy, h) on it (ellipses inscribed in them with ``discs``; with ``domes`` too, each
+    an elliptic dome of height h, the higher one where two overlap), coloured ``colours``.
     ``paint``: (x0, x1, rgb) paints the plate-frame band x0 <= x < x1 of every item's top.
     Ray-marched height field, 1 mm steps, refined by interpolation. Returns (rgb, depth m, K, T)."""
     w, h = size
@@ -38,8 +39,12 @@ def _dished_plate(eye, boxes, floor_r=0.07, rim_r=0.115, rim_h=0.02, foot=0.008,
         r = np.hypot(x, y)
         z = np.where(r <= floor_r, 0.0, np.where(r <= rim_r, rim_h * (r - floor_r) / (rim_r - floor_r), -foot))
         for cx, cy, sx, sy, hb in boxes:
-            z = np.where(_inside(x, y, cx, cy, sx, sy), hb, z)
+            z = np.where(_inside(x, y, cx, cy, sx, sy), np.maximum(z, _top(x, y, cx, cy, sx, sy, hb)) if domes else hb, z)
         return z
+
+    def _top(x, y, cx, cy, sx, sy, hb):
+        q = ((x - cx) / (sx / 2)) ** 2 + ((y - cy) / (sy / 2)) ** 2
+        return hb * np.sqrt(np.clip(1.0 - q, 0.0, 1.0))
 
     def _inside(x, y, cx, cy, sx, sy):
         if discs:
@@ -64,7 +69,8 @@ def _dished_plate(eye, boxes, floor_r=0.07, rim_r=0.115, rim_h=0.02, foot=0.008,
     rgb[r <= rim_r] = plate_rgb
     colours = colours or [(200, 120, 40), (90, 160, 60), (170, 60, 80)]
     for k, (cx, cy, sx, sy, hb) in enumerate(boxes):
-        on = _inside(p[0], p[1], cx, cy, sx, sy) & (np.abs(p[2] - hb) < 1e-3)
+        top = _top(p[0], p[1], cx, cy, sx, sy, hb) if domes else hb
+        on = _inside(p[0], p[1], cx, cy, sx, sy) & (np.abs(p[2] - top) < 1e-3)
         rgb[on] = colours[k % len(colours)]
         for x0, x1, c in paint:
             rgb[on & (p[0] >= x0) & (p[0] < x1)] = c
@@ -325,3 +331,20 @@ def test_two_stacked_pancakes_are_two_and_a_potato_is_one_on_the_real_frames(dev
     u0, v0, u1, v1 = (int(x) for x in potato.bbox_px)
     inside = [i for i in f["_inst"] if i.mask[v0:v1, u0:u1].sum() > 0.5 * i.area_px]
     assert len(inside) == 1
+
+
+def test_two_touching_pieces_of_one_food_stay_two_and_one_striped_piece_stays_one():
+    # two rounded pieces of one food (chicken, dumplings) side by side, the same colour: the
+    # crease of height between their domes is the boundary; one such piece with a dark stripe
+    # across it (a grill mark) is one item, split along neither its texture nor its colour
+    col = (185, 140, 90)
+    for overlap in (0.0, 0.008):
+        pair = ((-0.0205 + overlap / 2, 0.0, 0.04, 0.04, 0.02), (0.0205 - overlap / 2, 0.0, 0.04, 0.04, 0.02))
+        rgb, depth, Kc, T = _dished_plate((0.0, 0.0, 0.38), pair, colours=[col], discs=True, domes=True, size=(640, 480))
+        inst = segment(Observation(rgb, depth, Kc))
+        found = _items_at(inst, Kc, T, [(pair[0][0], 0.0), (pair[1][0], 0.0)])
+        assert len(inst) == 2 and all(len(f) == 1 for f in found) and found[0][0] is not found[1][0], overlap
+    one = ((0.0, 0.0, 0.05, 0.04, 0.02),)
+    rgb, depth, Kc, T = _dished_plate((0.0, 0.0, 0.38), one, colours=[col], discs=True, domes=True, size=(640, 480),
+                                      paint=((0.0, 0.006, (90, 60, 30)),))
+    assert len(segment(Observation(rgb, depth, Kc))) == 1
