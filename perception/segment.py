@@ -132,6 +132,29 @@ def _fit_plane(p: np.ndarray) -> tuple[np.ndarray, float]:
     return n, -float(n @ c)
 
 
+def _ransac_level_plane(pts: np.ndarray, seed: int) -> tuple[np.ndarray, float]:
+    """The plane (unit normal n, offset d: n . p + d = 0) with the most of ``pts`` (N, 3) within
+    0.6 PLANE_INLIER_M, among 80 drawn through three points and within 10 deg of level."""
+    rng = np.random.default_rng(seed)
+    sub = pts[rng.choice(len(pts), size=min(len(pts), 4000), replace=False)]
+    hyps: list[tuple[np.ndarray, float, int]] = []
+    for _ in range(80):
+        a, b, c = sub[rng.choice(len(sub), 3, replace=False)]
+        n = np.cross(b - a, c - a)
+        if np.linalg.norm(n) < 1e-12:
+            continue
+        n = n / np.linalg.norm(n)
+        if abs(n[2]) < math.cos(math.radians(10)):  # the camera pose puts the plate level within a few degrees
+            continue
+        if n[2] < 0:
+            n = -n
+        hyps.append((n, -float(n @ a), int(np.sum(np.abs((sub - a) @ n) < 0.6 * PLANE_INLIER_M))))
+    if not hyps:
+        raise PlateNotFoundError("no plate: no level plane among the depth points")
+    n, d, _ = max(hyps, key=lambda h: h[2])
+    return n, d
+
+
 def detect_plate(obs: Observation, plate: Plate | None = None, seed: int = 0) -> PlateEstimate:
     """Find the plate plane and disc.
 
@@ -140,7 +163,8 @@ def detect_plate(obs: Observation, plate: Plate | None = None, seed: int = 0) ->
         plate: nominal plate (radius used to pick candidate points when the pose was given);
             default skills.Plate(). When the pose was estimated from the depth
             (``obs.plate_frame``), the plate's own outline radius is used instead.
-        seed: RANSAC seed.
+        seed: RANSAC seed of the plane with a given pose (an estimated frame's plane is refined
+            from the frame's own level, with no draw).
     Raises:
         PlateNotFoundError: no plane with enough support near the nominal plate.
     """
@@ -167,23 +191,13 @@ def detect_plate(obs: Observation, plate: Plate | None = None, seed: int = 0) ->
     pts = pts[np.abs(pts[:, 2] - z0) < 0.005]
     if len(pts) < need:
         raise PlateNotFoundError(f"no plate: {len(pts)} depth points at the plate level, need >= {need}")
-    rng = np.random.default_rng(seed)
-    sub = pts[rng.choice(len(pts), size=min(len(pts), 4000), replace=False)]
-    hyps: list[tuple[np.ndarray, float, int]] = []
-    for _ in range(80):
-        a, b, c = sub[rng.choice(len(sub), 3, replace=False)]
-        n = np.cross(b - a, c - a)
-        if np.linalg.norm(n) < 1e-12:
-            continue
-        n = n / np.linalg.norm(n)
-        if abs(n[2]) < math.cos(math.radians(10)):  # the camera pose puts the plate level within a few degrees
-            continue
-        if n[2] < 0:
-            n = -n
-        hyps.append((n, -float(n @ a), int(np.sum(np.abs((sub - a) @ n) < 0.6 * PLANE_INLIER_M))))
-    if not hyps:
-        raise PlateNotFoundError("no plate: no level plane among the depth points")
-    n, d, _ = max(hyps, key=lambda h: h[2])
+    if frame is not None:
+        # the estimated frame is level with the plate's floor: start from its level and refine.
+        # A RANSAC draw here picked a different near-plane of a dished floor for each seed (or
+        # each 180 deg turn of the image), a degree apart, and the rim's surface with it
+        n, d = np.array([0.0, 0.0, 1.0]), -float(z0)
+    else:
+        n, d = _ransac_level_plane(pts, seed)
     for _ in range(2):  # least squares on the inliers, twice (the second with the refined plane)
         inl = np.abs(pts @ n + d) < 0.6 * PLANE_INLIER_M
         n, d = _fit_plane(pts[inl])

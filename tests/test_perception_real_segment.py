@@ -348,3 +348,70 @@ def test_two_touching_pieces_of_one_food_stay_two_and_one_striped_piece_stays_on
     rgb, depth, Kc, T = _dished_plate((0.0, 0.0, 0.38), one, colours=[col], discs=True, domes=True, size=(640, 480),
                                       paint=((0.0, 0.006, (90, 60, 30)),))
     assert len(segment(Observation(rgb, depth, Kc))) == 1
+
+
+def test_the_instances_do_not_depend_on_the_plate_frames_random_draw(monkeypatch):
+    # the plate frame is estimated by RANSAC; its draws differ by a fraction of a degree. The
+    # plate's surface under the food used to be refitted from a RANSAC plane of its own, a degree
+    # apart between draws on a dished floor: on this frame one draw in four gave six spurious
+    # instances along the rim
+    import perception.observation as observation
+
+    orig = observation.plate_frame_from_depth
+    fr = _frames()["teleoped_above_plate_2"]
+    results = []
+    for seed in range(4):
+        monkeypatch.setattr(observation, "plate_frame_from_depth", lambda depth, K, s=seed: orig(depth, K, s))
+        f = score_frame(fr, K)
+        results.append((f["found"], f["spurious"], len(f["_inst"])))
+    assert len(set(results)) == 1, results
+    assert results[0][1] <= 1
+
+
+def _turned(fr, tmp, flip_v):
+    """The frame mirrored left-right (``flip_v`` False) or turned by 180 deg (True): images,
+    annotations and intrinsics, written under ``tmp``."""
+    import dataclasses
+
+    import cv2
+
+    from perception.bench_real import AnnotatedItem, PlateOutline
+
+    w, h = 640, 480
+    fu = lambda u: w - 1 - u  # noqa: E731
+    fv = (lambda v: h - 1 - v) if flip_v else (lambda v: v)  # noqa: E731
+
+    def box(b):
+        return (fu(b[2]), min(fv(b[1]), fv(b[3])), fu(b[0]), max(fv(b[1]), fv(b[3])))
+
+    rgb, depth = load_rgb(fr.rgb_path)[:, ::-1], cv2.imread(str(fr.depth_path), cv2.IMREAD_UNCHANGED)[:, ::-1]
+    if flip_v:
+        rgb, depth = rgb[::-1], depth[::-1]
+    cv2.imwrite(str(tmp / f"{fr.name}_rgb.png"), np.ascontiguousarray(rgb[..., ::-1]))
+    cv2.imwrite(str(tmp / f"{fr.name}_depth.png"), np.ascontiguousarray(depth))
+    Kt = K.copy()
+    Kt[0, 2] = w - 1 - K[0, 2]
+    if flip_v:
+        Kt[1, 2] = h - 1 - K[1, 2]
+    return dataclasses.replace(
+        fr, rgb_path=tmp / f"{fr.name}_rgb.png", depth_path=tmp / f"{fr.name}_depth.png",
+        items=tuple(AnnotatedItem(i.name, box(i.bbox_px), (fu(i.center_px[0]), fv(i.center_px[1]))) for i in fr.items),
+        plates=tuple(PlateOutline((fu(p.center_px[0]), fv(p.center_px[1])), p.semi_axes_px, p.has_food) for p in fr.plates),
+        not_food=tuple((n, box(b)) for n, b in fr.not_food)), Kt
+
+
+@pytest.mark.parametrize("turn", ["mirrored", "turned_180"])
+def test_the_frames_mirrored_or_turned_meet_the_targets_too(turn, tmp_path):
+    # nothing in the segmenter may lean on where in the image the plate, the fork or the light
+    # is: all nine frames mirrored, or turned by 180 deg (the fork at the top), scored against
+    # the issue's targets
+    scores = []
+    for fr in _frames().values():
+        f2, Kt = _turned(fr, tmp_path, turn == "turned_180")
+        scores.append(score_frame(f2, Kt))
+    s = _summary(scores)
+    assert s["recall"] >= 0.85
+    assert s["on_fork"] == 0
+    assert s["spurious_per_frame"] <= 1.0
+    assert s["on_empty_plate"] == 0
+    assert s["centre_mm"] <= 10.0
