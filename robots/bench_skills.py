@@ -1,4 +1,4 @@
-"""Benchmark: plan + validate all 9 skills on the 3 paper robots.
+"""Benchmark: plan + validate every skill (skills.available()) on the 3 paper robots.
 
     python -m robots.bench_skills [--json]
 
@@ -53,7 +53,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     import skills
 
-    print(f"robots.bench_skills on {res['machine']}: plan + validate, 9 skills x 3 robots (target <= 10 s)")
+    print(f"robots.bench_skills on {res['machine']}: plan + validate, {len(skills.available())} skills x 3 robots (target <= 10 s)")
     print(f"{'skill':12s}" + "".join(f"{r:>18s}" for r in PAPER_ROBOTS))
     for s in skills.available():
         print(f"{s:12s}" + "".join(f"{res['cases'][f'{r}/{s}']['plan_s'] + res['cases'][f'{r}/{s}']['validate_s']:17.3f}s"

@@ -43,6 +43,8 @@ FOOD_FOR_SKILL: dict[str, FoodSpec] = {
     "push_neg_y": dict(food_class="rice", extent_m=(0.04, 0.03), height_m=0.015, volume_m3=1.4e-5),
     "cut": dict(food_class="jello", extent_m=(0.06, 0.03), height_m=0.025, volume_m3=4.5e-5, bite_sized=False),
     "flip": dict(food_class="banana", extent_m=(0.03, 0.012), height_m=0.03, volume_m3=1e-5, resting="on_side"),
+    # a ramekin of sauce (no class of its own: "unknown"), its surface 3 cm above the plate
+    "dip": dict(food_class=skills.UNKNOWN_FOOD, extent_m=(0.05, 0.05), height_m=0.03, volume_m3=4e-5),
 }
 
 

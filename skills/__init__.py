@@ -7,11 +7,12 @@ from .base import Skill, SkillKind
 from .errors import ParameterError, PlanFormatError, SkillError, UnknownSkillError
 from .food import ENVIRONMENTS, FOOD_CLASSES, UNKNOWN_FOOD, FoodItem, Plate
 from .plan import PLAN_SCHEMA_VERSION, Phase, PlanSample, SkillPlan
+from .post_acquisition import Dip
 from .pre_acquisition import Cut, Flip, Push, PushNegX, PushNegY, PushPosX, PushPosY
-from .registry import ACQUISITION, PRE_ACQUISITION, available, get
+from .registry import ACQUISITION, POST_ACQUISITION, PRE_ACQUISITION, available, get
 
 __all__ = [
-    "ACQUISITION", "PRE_ACQUISITION", "Cut", "Flip", "Push", "PushNegX", "PushNegY", "PushPosX", "PushPosY",
+    "ACQUISITION", "POST_ACQUISITION", "PRE_ACQUISITION", "Cut", "Dip", "Flip", "Push", "PushNegX", "PushNegY", "PushPosX", "PushPosY",
     "Scoop", "Skewer", "Skill", "SkillKind", "Twirl", "available", "get",
     "ENVIRONMENTS",
     "FOOD_CLASSES",

@@ -42,13 +42,15 @@ class Range:
 
 
 class SkillKind(enum.StrEnum):
-    """What a skill is for: bite acquisition, or rearranging the food before it.
+    """What a skill is for: bite acquisition, rearranging the food before it, or handling the
+    bite on the fork after it (a dip in sauce).
 
     A ``StrEnum``, so a kind compares equal to its string and is written to JSON as one.
     """
 
     ACQUISITION = "acquisition"
     PRE_ACQUISITION = "pre_acquisition"
+    POST_ACQUISITION = "post_acquisition"
 
 
 @dataclass(frozen=True)

@@ -10,15 +10,18 @@ from __future__ import annotations
 from .acquisition import Scoop, Skewer, Twirl
 from .base import Skill, SkillKind
 from .errors import UnknownSkillError
+from .post_acquisition import Dip
 from .pre_acquisition import Cut, Flip, PushNegX, PushNegY, PushPosX, PushPosY
 
 _SKILLS: dict[str, type[Skill]] = {
-    cls.name: cls for cls in (Skewer, Scoop, Twirl, PushPosX, PushNegX, PushPosY, PushNegY, Cut, Flip)
+    cls.name: cls for cls in (Skewer, Scoop, Twirl, PushPosX, PushNegX, PushPosY, PushNegY, Cut, Flip, Dip)
 }
 #: Bite-acquisition action names in SPANet's output order.
 ACQUISITION: tuple[str, ...] = tuple(n for n, c in _SKILLS.items() if c.kind is SkillKind.ACQUISITION)
 #: Pre-acquisition action names (the candidates REPeat simulates), in the order ties are broken.
 PRE_ACQUISITION: tuple[str, ...] = tuple(n for n, c in _SKILLS.items() if c.kind is SkillKind.PRE_ACQUISITION)
+#: Skills for the bite on the fork (the dip): validated like the others, never REPeat candidates.
+POST_ACQUISITION: tuple[str, ...] = tuple(n for n, c in _SKILLS.items() if c.kind is SkillKind.POST_ACQUISITION)
 
 
 def available(kind: SkillKind | str | None = None) -> list[str]:

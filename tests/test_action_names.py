@@ -50,7 +50,7 @@ def test_skill_kind_is_an_enum_that_still_reads_as_its_string():
     assert skills.SkillKind.ACQUISITION == "acquisition" and str(skills.SkillKind.PRE_ACQUISITION) == "pre_acquisition"
     assert skills.available("acquisition") == skills.available(skills.SkillKind.ACQUISITION) == list(skills.ACQUISITION)
     assert skills.available("pre_acquisition") == list(skills.PRE_ACQUISITION)
-    with pytest.raises(ValueError, match=r"kind = 'bite'; allowed: None, 'acquisition', 'pre_acquisition'"):
+    with pytest.raises(ValueError, match=r"kind = 'bite'; allowed: None, 'acquisition', 'pre_acquisition', 'post_acquisition'"):
         skills.available("bite")
 
 

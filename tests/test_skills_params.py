@@ -9,12 +9,14 @@ import skills
 PLATE = skills.Plate(radius_m=0.11, rim_height_m=0.02, center_m=(0.45, 0.0, 0.008))
 
 
-def test_registry_has_nine_skills_of_two_kinds():
+def test_registry_has_ten_skills_of_three_kinds():
     assert skills.available() == ["skewer", "scoop", "twirl", "push_pos_x", "push_neg_x", "push_pos_y",
-                                  "push_neg_y", "cut", "flip"]
+                                  "push_neg_y", "cut", "flip", "dip"]
     assert skills.available("acquisition") == ["skewer", "scoop", "twirl"]
     assert set(skills.available("pre_acquisition")) == {"push_pos_x", "push_neg_x", "push_pos_y", "push_neg_y",
                                                         "cut", "flip"}
+    # the dip is for the bite on the fork: never a candidate REPeat simulates or acquires with
+    assert skills.available("post_acquisition") == ["dip"] == list(skills.POST_ACQUISITION)
 
 
 def test_unknown_skill_lists_names():
@@ -31,6 +33,7 @@ def test_unknown_skill_lists_names():
     (skills.PushPosX, {"end_force_n": 20.0}, "push_pos_x.end_force_n = 20.0 is outside"),
     (skills.Flip, {"sweep_speed_m_s": float("nan")}, "flip.sweep_speed_m_s = nan is outside"),
     (skills.Skewer, {"point_xy": (0.0,)}, "skewer.point_xy"),
+    (skills.Dip, {"depth_m": 0.08}, "dip.depth_m = 0.08 is outside [0.01, 0.05] m"),
 ])
 def test_bad_parameter_names_parameter_and_range(cls, kw, text):
     with pytest.raises(skills.ParameterError) as e:
@@ -239,3 +242,34 @@ def test_twirl_pickup_tilts_aside_of_a_near_rim_but_never_toward_the_robot():
     assert move @ d > 0.9 * np.linalg.norm(move)
     # A 2 cm rim: the arc has risen above it ~38 mm out, plus the outer tines' offset and 5 mm.
     assert need == pytest.approx(0.05 * math.sin(math.acos(1 - 0.018 / 0.05)) + 0.0075 + 0.0012 + 0.005, abs=1e-9)
+
+
+def _sauce(x=0.02, y=-0.01, height=0.03):
+    return skills.FoodItem(skills.UNKNOWN_FOOD, (x, y, 0.0), 0.0, (0.05, 0.05), height, 4e-5)
+
+
+def test_dip_goes_straight_down_into_the_sauce_by_its_depth_at_the_dip_pitch_and_back_up():
+    # feeding-deployment's dip: 0.02 m into the sauce, the wrist at 0.3 pi; FLAIR's: straight
+    # down from 5 cm above, straight back up
+    sauce = _sauce()
+    plan = skills.Dip.for_food(sauce, PLATE).plan(sauce, PLATE)
+    assert [p.name for p in plan.phases] == ["approach", "dip", "extract"]
+    dip = plan.phases[1]
+    assert np.isclose(dip.tip_pos_m[-1, 2], 0.03 - 0.02)
+    every = np.concatenate([p.tip_pos_m for p in plan.phases])
+    assert np.allclose(every[:, :2], sauce.xy)  # no sideways motion
+    assert np.isclose(every[:, 2].max(), 0.03 + 0.05)
+    assert np.allclose(np.concatenate([p.pitch_rad for p in plan.phases]), 0.3 * math.pi)
+    assert np.isclose(plan.phases[-1].tip_pos_m[-1, 2], plan.phases[0].tip_pos_m[0, 2])
+    assert dip.contact and not plan.phases[0].contact
+
+
+def test_dip_into_a_shallow_puddle_stops_above_the_plate():
+    from skills.acquisition import PLATE_CLEARANCE_M
+    from skills.geometry import fork_lowest_offset
+
+    puddle = _sauce(height=0.006)
+    plan = skills.Dip(depth_m=0.05).plan(puddle, PLATE)
+    low = min(float((p.tip_pos_m[:, 2] + [fork_lowest_offset(q) for q in p.tip_quat]).min()) for p in plan.phases)
+    assert low >= PLATE_CLEARANCE_M - 1e-9
+    assert skills.Dip.for_food(puddle, PLATE).depth_m == 0.01
