@@ -5,7 +5,7 @@ validation of SkillPlans in MuJoCo.
 >>> robot = robots.load("kinova_gen3_7dof")
 >>> report = robots.validate(robot, plan)      # plan: a skills.SkillPlan
 """
-from .config import CameraConfig, JointLimits, RobotConfig, load_config
+from .config import CameraConfig, JointLimits, RobotConfig, UtensilSpeed, load_config
 from .errors import ModelFileError, RobotConfigError, RobotError, TrajectoryError, UnknownRobotError
 from .robot import ConfigFailure, Robot, available, load, load_available
 from .timing import JointTrajectory, parameterize
@@ -14,6 +14,6 @@ from .validate import ValidationReport, Validator, Violation, validate
 
 __all__ = [
     "CameraConfig", "ConfigFailure", "JointLimits", "JointTrajectory", "ModelFileError", "Robot", "RobotConfig", "RobotConfigError",
-    "RobotError", "Transform", "TrajectoryError", "UnknownRobotError", "ValidationReport", "Validator", "Violation",
+    "RobotError", "Transform", "TrajectoryError", "UnknownRobotError", "UtensilSpeed", "ValidationReport", "Validator", "Violation",
     "available", "load", "load_available", "load_config", "parameterize", "validate",
 ]

@@ -10,6 +10,8 @@ values (joint position/velocity/acceleration/jerk limits) have no defaults.
 from __future__ import annotations
 
 import builtins
+import dataclasses
+import enum
 import math
 import tomllib
 from collections.abc import Sequence
@@ -113,9 +115,32 @@ class DevicesConfig:
     utensil_mode: str = "velocity"
 
 
+class UtensilSpeed(enum.StrEnum):
+    """Which speed limits of the utensil's wrist are in force (``[utensil] speed``).
+
+    FLAIR: the caps FLAIR has fed people with (its wrist controller saturates at 0.8 rad/s pitch
+    and 1.0 rad/s roll), the ``velocity`` of ``[utensil.limits]``; the default. DRIVE: the drives'
+    own limit, ``drive_velocity`` (FLAIR's xacro gives its XC330 joints 8.4 rad/s), for a user who
+    has checked that the bite and the person allow it.
+    """
+
+    FLAIR = "flair"
+    DRIVE = "drive"
+
+
+#: ``[utensil.limits] drive_velocity`` when a config does not give it, rad/s (pitch, roll): the
+#: joint velocity of FLAIR's feeding_utensil.xacro (reference/kinematics.md section 5).
+UTENSIL_DRIVE_VELOCITY_RAD_S = (8.4, 8.4)
+
+
 @dataclass(frozen=True)
 class RobotConfig:
-    """Everything a config file says about one embodiment."""
+    """Everything a config file says about one embodiment.
+
+    ``utensil_limits`` hold the wrist speed in force (``utensil_speed``): the FLAIR caps
+    (``utensil_caps_velocity``) or the drives' limit (``utensil_drive_velocity``); see
+    :meth:`with_utensil_speed`.
+    """
 
     name: str
     path: Path
@@ -139,6 +164,25 @@ class RobotConfig:
     limits_source: str
     ik_posture_cost: float
     devices: DevicesConfig = DevicesConfig()
+    utensil_speed: UtensilSpeed = UtensilSpeed.FLAIR
+    utensil_caps_velocity: np.ndarray | None = None
+    utensil_drive_velocity: np.ndarray | None = None
+
+    def with_utensil_speed(self, speed: UtensilSpeed | str) -> RobotConfig:
+        """This config with the wrist's speed limits ``speed`` in force.
+
+        Raises:
+            ValueError: a speed that is not one of :class:`UtensilSpeed`'s values.
+        """
+        try:
+            speed = UtensilSpeed(speed)
+        except ValueError:
+            raise ValueError(f"utensil speed {speed!r}; allowed: {', '.join(v.value for v in UtensilSpeed)}") from None
+        v = self.utensil_drive_velocity if speed is UtensilSpeed.DRIVE else self.utensil_caps_velocity
+        if v is None:
+            return dataclasses.replace(self, utensil_speed=speed)
+        return dataclasses.replace(self, utensil_speed=speed,
+                                   utensil_limits=dataclasses.replace(self.utensil_limits, velocity=np.array(v, float)))
 
 
 class _Reader:
@@ -311,10 +355,20 @@ def load_config(path: str | Path) -> RobotConfig:
         raise arm.err("home", f"joint {joints[i]} home {home[i]} is outside its limits "
                               f"[{arm_limits.position_min[i]}, {arm_limits.position_max[i]}]")
     ut = r.table("utensil")
-    ut.check_known({"mount", "limits"})
+    ut.check_known({"mount", "limits", "speed"})
     ul = ut.table("limits")
-    ul.check_known({"position_min", "position_max", "velocity", "acceleration", "jerk", "source"})
+    ul.check_known({"position_min", "position_max", "velocity", "drive_velocity", "acceleration", "jerk", "source"})
     utensil_limits = _limits(ul, UTENSIL_JOINTS)
+    caps = utensil_limits.velocity
+    drive = (ul.vec("drive_velocity", 2, positive=True) if ul.has("drive_velocity")
+             else np.array(UTENSIL_DRIVE_VELOCITY_RAD_S))
+    slower = np.nonzero(drive < caps)[0]
+    if slower.size:
+        i = int(slower[0])
+        raise ul.err("drive_velocity", f"joint {UTENSIL_JOINTS[i]}: the drive's limit {drive[i]} rad/s is below the "
+                                       f"cap in velocity ({caps[i]} rad/s); the drives are the faster of the two")
+    utensil_speed = UtensilSpeed(ut.str("speed", default=UtensilSpeed.FLAIR.value,
+                                        allowed=tuple(v.value for v in UtensilSpeed)))
     cam = r.table("camera")
     cam.check_known({"name", "mount", "pose", "look_at", "width", "height", "fx", "fy", "cx", "cy", "model"})
     cam_pose = cam.transform("pose")
@@ -401,7 +455,9 @@ def load_config(path: str | Path) -> RobotConfig:
         limits_source=lim.str("source"),
         ik_posture_cost=ik.num("posture_cost", default=1e-2, lo=0.0),
         devices=devices,
-    )
+        utensil_caps_velocity=caps.copy(),
+        utensil_drive_velocity=drive,
+    ).with_utensil_speed(utensil_speed)
 
 
 def config_paths() -> dict[str, Path]:

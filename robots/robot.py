@@ -10,7 +10,7 @@ import numpy as np
 
 from skills import Plate
 
-from .config import UTENSIL_JOINTS, JointLimits, RobotConfig, config_paths, load_config
+from .config import UTENSIL_JOINTS, JointLimits, RobotConfig, UtensilSpeed, config_paths, load_config
 from .errors import RobotError, UnknownRobotError
 from .model import ENV_BITS, TINE_GEOMS, build_model
 from .transforms import Transform
@@ -131,23 +131,39 @@ def load_available() -> tuple[list[Robot], list[ConfigFailure]]:
 
 
 @lru_cache(maxsize=16)
-def _load_cached(path: str, mtime: float) -> Robot:
-    return Robot(load_config(path))
+def _load_cached(path: str, mtime: float, speed: UtensilSpeed | None = None) -> Robot:
+    config = load_config(path)
+    return Robot(config if speed is None else config.with_utensil_speed(speed))
 
 
-def load(name: str) -> Robot:
+def load(name: str, utensil_speed: UtensilSpeed | str | None = None) -> Robot:
     """Load a robot by config name (see :func:`available`) or by a path to a config TOML.
+
+    Args:
+        utensil_speed: the wrist's speed limits in force (:class:`robots.config.UtensilSpeed`:
+            "flair", FLAIR's caps of 0.8 / 1.0 rad/s, or "drive", the drives' own limit); None:
+            the config's ``[utensil] speed`` (default "flair"). Plans are timed within them and
+            the bridge stops on a setpoint beyond them.
 
     Raises:
         UnknownRobotError: no config of that name; the message lists the available robots.
         RobotConfigError / ModelFileError: the config or a model file is broken.
+        ValueError: an unknown ``utensil_speed``.
     """
+    speed = None if utensil_speed is None else UtensilSpeed(_speed(utensil_speed))
     p = Path(name)
     if p.suffix == ".toml":
         if not p.is_file():
             raise FileNotFoundError(f"robot config {p} does not exist")
-        return _load_cached(str(p.resolve()), p.stat().st_mtime)
+        return _load_cached(str(p.resolve()), p.stat().st_mtime, speed)
     paths = config_paths()
     if name not in paths:
         raise UnknownRobotError(f"unknown robot {name!r}; available: {', '.join(paths)}")
-    return _load_cached(str(paths[name]), paths[name].stat().st_mtime)
+    return _load_cached(str(paths[name]), paths[name].stat().st_mtime, speed)
+
+
+def _speed(v: UtensilSpeed | str) -> str:
+    allowed = [s.value for s in UtensilSpeed]
+    if str(v) not in allowed:
+        raise ValueError(f"utensil_speed = {v!r}; allowed: {', '.join(allowed)}")
+    return str(v)

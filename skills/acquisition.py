@@ -32,6 +32,10 @@ PICKUP_PIVOT_M = 0.05
 #: Margin between the twirl's pickup arc (its tip) and the rim's inner face, m: the row of
 #: tines' half span (the outer tines sweep beside the tip) plus 5 mm.
 TWIRL_RIM_MARGIN_M = TINE_ROW_HALF_SPAN_M + TINE_RADIUS_M + 0.005
+#: The twirl's roll ramps up to its rate and down from it over this long, s (the roll cruises in
+#: between): 20 rad/s^2 of the utensil's limits reached 1 rad/s in 0.05 s; a gentler ramp keeps
+#: the noodles' tug smooth.
+TWIRL_RAMP_S = 0.5
 
 
 def twirl_pickup_room(plate: Plate) -> float:
@@ -208,7 +212,9 @@ class Twirl(Skill):
             aside, up to 85 deg, where the rim is closer than :func:`twirl_pickup_room`).
         turns: full roll turns (> 0, at most 4; FLAIR's roll range is +-8 turns).
         approach_height_m: hover height (FLAIR: 5 cm).
-        roll_speed_rad_s: roll rate during the twirl.
+        roll_speed_rad_s: roll rate during the twirl (FLAIR: at most 1 rad/s, its wrist cap). A
+            robot's time parameterization slows a faster twirl to the wrist limit in force (the
+            FLAIR caps by default; ``robots.load(name, utensil_speed="drive")`` for the drives').
     """
 
     name: ClassVar[str] = "twirl"
@@ -224,7 +230,7 @@ class Twirl(Skill):
     angle_rad: float | None = None
     turns: float = 2.0
     approach_height_m: float = 0.05
-    roll_speed_rad_s: float = 3.0
+    roll_speed_rad_s: float = 1.0
     pickup_pitch_rad: float = DIP_PITCH_RAD
     speed_m_s: float = 0.08
 
@@ -256,8 +262,9 @@ class Twirl(Skill):
         b = PhaseBuilder(k0)
         b.move("approach", [k0.moved(pos=xy3(xy, top + 0.005))], self.speed_m_s, APPROACH_LIMIT_N)
         b.move("descend", [k0.over_plate(xy[0], xy[1], PLATE_CLEARANCE_M)], 0.03, CONTACT_LIMIT_N, contact=True)
+        # FLAIR's wrist controller saturates: the roll turns at its cap, not a smootherstep's mean
         b.move("twirl", [b.key.moved(roll=-2 * math.pi * self.turns)], 0.03, CONTACT_LIMIT_N, contact=True,
-               angular_speed_rad_s=self.roll_speed_rad_s)
+               angular_speed_rad_s=self.roll_speed_rad_s, cruise_ramp_s=TWIRL_RAMP_S)
         face = _away_from_robot(dir2(ang)[:2], plate)
         b.move("pickup", _pickup_arc(b.key, face, self.pickup_pitch_rad), 0.03, CONTACT_LIMIT_N, contact=True,
                angular_speed_rad_s=0.8)

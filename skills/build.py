@@ -52,6 +52,20 @@ class Key:
         return self.moved(pos=[x, y, clearance_m - fork_lowest_offset(self.quat)])
 
 
+def _cruise(t: np.ndarray, dur: float, ramp: float) -> np.ndarray:
+    """Share of a segment covered by time ``t`` (s) of ``dur`` (> 2 ``ramp``): the rate rises as
+    a smoothstep over ``ramp`` s, holds, and falls the same way."""
+    cruise_len = dur - ramp  # the distance, in units of the cruise rate times 1 s
+    x_up = np.clip(t / ramp, 0.0, 1.0)
+    x_dn = np.clip((dur - t) / ramp, 0.0, 1.0)
+    # distance covered in a ramp whose rate is a smoothstep (3x^2 - 2x^3): ramp (x^3 - x^4 / 2)
+    up = ramp * (x_up ** 3 - 0.5 * x_up ** 4)
+    dn = ramp * (x_dn ** 3 - 0.5 * x_dn ** 4)
+    mid = 0.5 * ramp + np.clip(t, ramp, dur - ramp) - ramp
+    pos = np.where(t <= ramp, up, np.where(t >= dur - ramp, cruise_len - dn, mid))
+    return pos / cruise_len
+
+
 class PhaseBuilder:
     """Accumulates phases with continuous time.
 
@@ -71,11 +85,18 @@ class PhaseBuilder:
 
     def move(self, name: str, keys: list[Key], speed_m_s: float, limit_force_n: float,
              end_force_n: float | None = None, contact: bool = False, angular_speed_rad_s: float = 1.0,
-             dwell_s: float = 0.0, plate_press_m: float | None = None) -> PhaseBuilder:
+             dwell_s: float = 0.0, plate_press_m: float | None = None,
+             cruise_ramp_s: float | None = None) -> PhaseBuilder:
         """Append a phase moving through ``keys`` from the current key.
 
         The first phase of a plan also holds its start key as its first sample. Each segment's
         duration is the longer of travel / speed and rotation / angular speed.
+
+        Each segment starts and ends at rest. By default it follows a smootherstep, whose peak
+        rate is the speed (1.875 times its mean). With ``cruise_ramp_s`` (s) a long segment
+        instead ramps up over that time, cruises at the speed and ramps down (its rate a
+        smoothstep in each ramp, so acceleration stays continuous): a wrist turning at its cap
+        the way FLAIR's saturating controller does, 1.875 times sooner than a smootherstep.
         """
         ts, ps, qs, pitch, roll = [], [], [], [], []
         if self._first:
@@ -95,12 +116,19 @@ class PhaseBuilder:
             swing = max(quat_angle(a.frame, b.frame), abs(b.pitch - a.pitch))
             n = max(1, int(np.ceil(dist / self.spacing_m)), int(np.ceil(swing / self.angle_spacing_rad)),
                     int(np.ceil(abs(b.roll - a.roll) / ROLL_SPACING_RAD)))
-            # Smootherstep peaks at 1.875x the mean rate: size durations so the peak meets the speed.
-            dur = 1.875 * max(dist / speed_m_s, ang / angular_speed_rad_s, 1e-3)
-            s = np.arange(1, n + 1) / n
-            # Smootherstep (C2): velocity and acceleration are zero at keyframes and jerk stays
-            # finite, so a jerk-limited arm can follow the timed samples closely.
-            w = s * s * s * (10 + s * (6 * s - 15)) if n > 2 else s
+            cruise = max(dist / speed_m_s, ang / angular_speed_rad_s, 1e-3)  # at the speed throughout
+            if cruise_ramp_s is not None and cruise > cruise_ramp_s:
+                dur = cruise + cruise_ramp_s
+                n = max(n, int(np.ceil(4 * dur / cruise_ramp_s)))  # samples in each ramp
+                s = np.arange(1, n + 1) / n
+                w = _cruise(dur * s, dur, cruise_ramp_s)
+            else:
+                # Smootherstep peaks at 1.875x the mean rate: size durations so the peak meets the speed.
+                dur = 1.875 * cruise
+                s = np.arange(1, n + 1) / n
+                # Smootherstep (C2): velocity and acceleration are zero at keyframes and jerk stays
+                # finite, so a jerk-limited arm can follow the timed samples closely.
+                w = s * s * s * (10 + s * (6 * s - 15)) if n > 2 else s
             ts.extend(t + dur * s)
             ps.extend(a.pos[None] + w[:, None] * (np.asarray(b.pos) - a.pos)[None])
             frames = slerp(a.frame, b.frame, w)

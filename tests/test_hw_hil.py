@@ -222,3 +222,21 @@ def test_an_arm_that_faults_is_stopped_on_its_own_side(push):
         assert all(a.state == 1 for a in world.axes)  # utensil Estopped
     finally:
         world.close()
+
+
+def test_a_wrist_setpoint_beyond_the_utensil_speed_in_force_stops(push):
+    # the utensil's roll streamed at 1.2 rad/s: beyond FLAIR's 1.0 rad/s cap (the default limits)
+    # it is refused with a safety stop; with the drives' limit in force (8.4 rad/s) it streams
+    import robots
+
+    robot, plan, traj = push
+    qd = traj.qd.copy()
+    qd[100:, -1] = 1.2
+    fast = dataclasses.replace(traj, qd=qd)
+    run = run_once(robot, plan, fast, max_duration_s=3.0)
+    s = run.result.safety_stops[0]
+    assert s["cause"] is StopCause.SPEED_LIMIT and f"joint {robot.limits.velocity.size - 1} " in s["detail"]
+    assert "beyond 1.000 rad/s" in s["detail"]
+    drive = robots.load("franka_panda", utensil_speed="drive")
+    run = run_once(drive, plan, fast, max_duration_s=3.0)
+    assert not run.result.safety_stops

@@ -150,3 +150,31 @@ def test_devices_table_picks_the_bridge_links_and_refuses_unknown_ones(tmp_path)
         with pytest.raises(robots.RobotConfigError) as e:
             load_config(_write(tmp_path, "kinova_gen3_7dof", _base_text() + f"\n[devices]\n{bad}\n"))
         assert msg in str(e.value)
+
+
+def test_the_utensil_wrist_is_capped_at_flairs_speeds_unless_the_drive_limit_is_chosen(tmp_path):
+    # FLAIR's wrist controller saturates at 0.8 rad/s pitch, 1.0 rad/s roll: every shipped robot
+    # defaults to those caps; the drives' own limit (the xacro's 8.4 rad/s) is an explicit choice
+    for name in robots.available():
+        r = robots.load(name)
+        assert r.config.utensil_speed is robots.UtensilSpeed.FLAIR
+        assert list(r.limits.velocity[-2:]) == [0.8, 1.0], name
+    fast = robots.load("kinova_gen3_7dof", utensil_speed="drive")
+    assert fast.config.utensil_speed is robots.UtensilSpeed.DRIVE and list(fast.limits.velocity[-2:]) == [8.4, 8.4]
+    assert list(robots.load("kinova_gen3_7dof").limits.velocity[-2:]) == [0.8, 1.0]  # the cache keeps both apart
+    cfg = load_config(_write(tmp_path, "kinova_gen3_7dof", _with_utensil_key(_base_text(), 'speed = "drive"')))
+    assert list(cfg.utensil_limits.velocity) == [8.4, 8.4]
+    with pytest.raises(robots.RobotConfigError, match="allowed: flair, drive"):
+        load_config(_write(tmp_path, "kinova_gen3_7dof", _with_utensil_key(_base_text(), 'speed = "fast"')))
+    slow = _base_text().replace("drive_velocity = [8.4, 8.4]", "drive_velocity = [0.5, 8.4]")
+    with pytest.raises(robots.RobotConfigError, match="utensil_pitch: the drive's limit 0.5 rad/s is below"):
+        load_config(_write(tmp_path, "kinova_gen3_7dof", slow))
+    with pytest.raises(ValueError, match="allowed: flair, drive"):
+        robots.load("kinova_gen3_7dof", utensil_speed="fast")
+
+
+def _with_utensil_key(text: str, line: str) -> str:
+    """The config text with ``line`` added to its [utensil] table."""
+    head = "\n[utensil]\n"
+    assert head in text
+    return text.replace(head, head + line + "\n", 1)

@@ -131,3 +131,26 @@ def test_a_declared_press_into_the_plate_is_accepted_and_no_more():
         dataclasses.replace(p, plate_press_m=0.003 if p.plate_press_m is not None else None) for p in plan.phases),
         plan.params, plan.plate, plan.food)
     assert not robots.validate(r, shallow).feasible
+
+
+def test_the_twirl_turns_at_flairs_roll_cap_and_faster_only_within_the_drive_limit():
+    import dataclasses
+
+    from robots.validation_cases import food_at
+
+    food = food_at("twirl", 0.02, -0.01, 30.0)
+    slow, fast = robots.load("kinova_gen3_7dof"), robots.load("kinova_gen3_7dof", utensil_speed="drive")
+    twirl = skills.Twirl.for_food(food, slow.plate)
+    # the default cruises at FLAIR's 1 rad/s: nothing to slow, and the roll reaches the cap
+    rep = robots.validate(slow, twirl.plan(food, slow.plate))
+    assert rep.feasible and np.isclose(rep.duration_s, rep.planned_duration_s, rtol=0.05)
+    assert 0.95 <= rep.peak_qd["utensil_roll"] <= 1.0 + 1e-6
+    # asked for 3 rad/s: slowed to the cap in force by default, kept with the drives' limit
+    quick = dataclasses.replace(twirl, roll_speed_rad_s=3.0).plan(food, slow.plate)
+    capped, free = robots.validate(slow, quick), robots.validate(fast, quick)
+    assert capped.feasible and free.feasible
+    assert capped.peak_qd["utensil_roll"] <= 1.0 + 1e-6 and capped.duration_s > 1.5 * capped.planned_duration_s
+    assert free.peak_qd["utensil_roll"] >= 2.9 and np.isclose(free.duration_s, free.planned_duration_s, rtol=0.05)
+    for rep in (capped, free):
+        lim = (slow if rep is capped else fast).limits
+        assert np.all(np.abs(rep.trajectory.qd) <= lim.velocity * (1 + 1e-6))

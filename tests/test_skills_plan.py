@@ -76,3 +76,33 @@ def test_sample_interpolates_and_clamps():
     assert mid.phase_index == 1 and np.isclose(mid.roll_rad, -2 * np.pi)
     end = p.sample(99.0)
     assert np.allclose(end.tip_pos_m, p.phases[-1].tip_pos_m[-1])
+
+
+def test_a_cruising_segment_turns_at_its_rate_between_smooth_ramps():
+    import math
+
+    import numpy as np
+
+    from skills.build import Key, PhaseBuilder
+    from skills.geometry import tine_frame
+
+    k = Key(np.array([0.0, 0.0, 0.05]), tine_frame([0, 0, -1], [0, 1, 0]))
+    b = PhaseBuilder(k).move("roll", [k.moved(roll=-4 * math.pi)], 0.03, 20.0, angular_speed_rad_s=1.0,
+                             cruise_ramp_s=0.5)
+    ph = b.phases[0]
+    t, roll = ph.t_s, ph.roll_rad
+    rate = np.gradient(roll, t)
+    assert np.isclose(roll[-1], -4 * math.pi) and np.isclose(t[-1] - t[0], 4 * math.pi + 0.5)
+    assert np.isclose(np.abs(rate).max(), 1.0, atol=0.02)  # the cap, not 1.875 times the mean
+    # the profile itself, finely: from rest to rest, its rate and acceleration without a step
+    from skills.build import _cruise
+
+    dur, ramp = 4 * math.pi + 0.5, 0.5
+    tt = np.linspace(0.0, dur, 20001)
+    w = _cruise(tt, dur, ramp) * 4 * math.pi
+    v = np.gradient(w, tt)
+    acc = np.gradient(v, tt)
+    assert np.isclose(w[0], 0.0) and np.isclose(w[-1], 4 * math.pi)
+    assert abs(v[0]) < 1e-3 and abs(v[-1]) < 1e-3 and np.isclose(v.max(), 1.0, atol=1e-3)
+    assert np.abs(np.diff(v)).max() < 0.01 and np.abs(np.diff(acc)).max() < 0.05
+    assert np.isclose(np.abs(acc).max(), 1.5 / ramp, rtol=0.01)  # a smoothstep's peak slope, 1.5 / ramp
