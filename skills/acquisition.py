@@ -25,10 +25,18 @@ DIP_PITCH_RAD = 0.4 * math.pi
 #: Tip height above the plate when the skill means "at plate height", m: the tines' radius plus
 #: a little, so that kinematic validation does not count a grazing tine as a collision.
 PLATE_CLEARANCE_M = 0.002
-#: The scooping pickup turns the tines about a point this far behind the tip (inside the food):
-#: the tip rises and advances on an arc. Turning about the tip itself would swing the flange
-#: through ~17 cm (the pitch-axis-to-tip lever is 0.14 m); this pivot halves that.
-PICKUP_PIVOT_M = 0.05
+#: FLAIR's scooping pickup (``skill_library.scooping_pickup``): while the wrist pitches to its end,
+#: the arm's tool frame moves d/8 along the tines (down) and 3d/4 back, d the distance from the
+#: utensil's pitch axis to the tip (0.045083 + 0.095 m, FLAIR's xacro). The tip then rises ~8 cm
+#: and comes ~3 cm forward, scooping under the food.
+PITCH_AXIS_TO_TIP_M = 0.045083 + 0.095
+PICKUP_DOWN_SHARE = 1.0 / 8.0
+PICKUP_BACK_SHARE = 3.0 / 4.0
+#: Samples of the pickup's path (the arm and the wrist move together along it).
+PICKUP_SAMPLES = 24
+#: Peak wrist rate of the pickup, rad/s: under FLAIR's 0.8 rad/s pitch cap (the default limit in
+#: force), so that the arm's tracker, which holds the cap, does not fall behind the path.
+PICKUP_PITCH_RATE_RAD_S = 0.7
 #: Margin between the twirl's pickup arc (its tip) and the rim's inner face, m: the row of
 #: tines' half span (the outer tines sweep beside the tip) plus 5 mm.
 TWIRL_RIM_MARGIN_M = TINE_ROW_HALF_SPAN_M + TINE_RADIUS_M + 0.005
@@ -40,11 +48,27 @@ TWIRL_RAMP_S = 0.5
 
 def twirl_pickup_room(plate: Plate) -> float:
     """Room to the rim the twirl's pickup direction needs from the twirl point, m: how far the
-    pickup arc carries the tip sideways before it has risen above the rim, plus
-    :data:`TWIRL_RIM_MARGIN_M` (52 mm for a 2 cm rim)."""
+    pickup carries the tip sideways before it has risen above the rim, plus
+    :data:`TWIRL_RIM_MARGIN_M`."""
     rise = max(0.0, plate.rim_height_m - PLATE_CLEARANCE_M)
-    th = math.acos(max(-1.0, 1.0 - rise / PICKUP_PIVOT_M)) if rise < 2 * PICKUP_PIVOT_M else math.pi
-    return PICKUP_PIVOT_M * math.sin(min(th, DIP_PITCH_RAD)) + TWIRL_RIM_MARGIN_M
+    ahead = 0.0
+    for s in np.linspace(0.0, 1.0, 201):
+        up, fwd = _pickup_offset(float(s), 0.0, DIP_PITCH_RAD)
+        if up > rise:
+            break
+        ahead = max(ahead, fwd)
+    return ahead + TWIRL_RIM_MARGIN_M
+
+
+def _pickup_offset(s: float, p0: float, p1: float) -> tuple[float, float]:
+    """(up, forward) of the tip from its start, m, at share ``s`` of FLAIR's scooping pickup
+    from pitch ``p0`` to ``p1`` (forward: along the face normal the tines tilt toward)."""
+    d = PITCH_AXIS_TO_TIP_M
+    th = p0 + s * (p1 - p0)
+    # the pitch axis, from the tip at the start: d up the tines (tilted by p0), then the arm's move
+    ax_up = d * math.cos(p0) - s * PICKUP_DOWN_SHARE * d
+    ax_fwd = -d * math.sin(p0) - s * PICKUP_BACK_SHARE * d
+    return ax_up - d * math.cos(th), ax_fwd + d * math.sin(th)
 
 
 #: Force limits (safety faults), N: ADA's acquisition thresholds (approach 15-20 N, extraction
@@ -60,24 +84,34 @@ def _away_from_robot(direction_xy: np.ndarray, plate: Plate) -> np.ndarray:
     return d if float(d @ toward_robot(plate)) <= 0 else -d
 
 
-def _pickup_arc(key: Key, face: np.ndarray, pitch_end: float, steps: int = 6) -> list[Key]:
-    """Keys of the scooping pickup: pitch from the key's to ``pitch_end`` while the tip turns on
-    a circle of radius PICKUP_PIVOT_M about a pivot behind it on the tine axis."""
+def _pickup(b: PhaseBuilder, face: np.ndarray, pitch_end: float) -> PhaseBuilder:
+    """FLAIR's scooping pickup as a phase of ``b``: the wrist pitches from the current key's pitch
+    to ``pitch_end`` while the arm moves the pitch axis d/8 down and 3d/4 back (see
+    :data:`PICKUP_BACK_SHARE`), the wrist at :data:`PICKUP_PITCH_RATE_RAD_S` at its peak."""
     f = np.array([face[0], face[1], 0.0])
-    p0 = key.pitch
-    pivot = key.pos + PICKUP_PIVOT_M * np.array([0.0, 0.0, 1.0])  # the tines start pointing down
-    keys = []
-    for k in range(1, steps + 1):
-        th = p0 + (pitch_end - p0) * k / steps
-        tip = pivot + PICKUP_PIVOT_M * (math.cos(th) * np.array([0.0, 0.0, -1.0]) + math.sin(th) * f)
-        keys.append(key.moved(pos=tip, pitch=th))
-    return keys
+    start = b.key
+    p0 = start.pitch
+
+    def key_at(s: float) -> Key:
+        up, fwd = _pickup_offset(s, p0, pitch_end)
+        return start.moved(pos=start.pos + up * np.array([0.0, 0.0, 1.0]) + fwd * f, pitch=p0 + s * (pitch_end - p0))
+
+    duration = 1.875 * abs(pitch_end - p0) / PICKUP_PITCH_RATE_RAD_S
+    return b.path("pickup", key_at, duration, PICKUP_SAMPLES, CONTACT_LIMIT_N, contact=True)
 
 
 @dataclass(frozen=True)
 class Skewer(Skill):
-    """Skewer: above the item, tines perpendicular to its major axis, down into it, a scoop-like
-    pickup (the utensil pitches to 0.4 pi while the tip moves forward and up) and lift.
+    """Skewer: above the item, tines perpendicular to its major axis, down into it, FLAIR's
+    scooping pickup (the wrist pitches to 0.4 pi while the arm moves the pitch axis d/8 down and
+    3d/4 back: the tip rises ~8 cm and comes ~3 cm forward, under the food) and lift.
+
+    Where this differs from FLAIR, and why: FLAIR goes down to ``max(top - 0.01, plate
+    height)``, the tips at the plate where the food is thin; here the fork's lowest point stays
+    ``PLATE_CLEARANCE_M`` (2 mm) above the plate, because the kinematic validation holds a tine
+    on the (rigid) plate for a collision, and the depth into the food is feeding-deployment's.
+    FLAIR's wrist pitches the pickup at up to ~1.35 rad/s; here at 0.7 rad/s, under the 0.8 rad/s
+    cap FLAIR's own wrist controller sets.
 
     Parameters (FLAIR / feeding-deployment):
         point_xy: skewer point, m (default: the item's centroid, FLAIR's minAreaRect centre).
@@ -126,8 +160,7 @@ class Skewer(Skill):
         b.move("approach", [k0.moved(pos=xy3(xy, top + 0.01))], self.speed_m_s, APPROACH_LIMIT_N)
         b.move("contact", [k0.moved(pos=xy3(xy, z_in))], self.descend_speed_m_s, CONTACT_LIMIT_N, contact=True)
         # Scooping pickup: the tines tilt toward the face side so the food rests on them.
-        b.move("pickup", _pickup_arc(b.key, face, self.pickup_pitch_rad), self.descend_speed_m_s, CONTACT_LIMIT_N,
-               contact=True, angular_speed_rad_s=0.8)
+        _pickup(b, face, self.pickup_pitch_rad)
         b.move("extract", [b.key.moved(pos=b.key.pos + [0, 0, self.approach_height_m + 0.02])], self.speed_m_s,
                EXTRACT_LIMIT_N)
         return self._plan(b.phases, food, plate)
@@ -203,7 +236,14 @@ class Scoop(Skill):
 @dataclass(frozen=True)
 class Twirl(Skill):
     """Twirl (noodles): above the densest point, down to the plate, roll the utensil through
-    ``turns`` full turns (REPeat: 2; FLAIR: roll -4 pi), scooping pickup, lift.
+    ``turns`` full turns (REPeat: 2; FLAIR: roll -4 pi) at FLAIR's 1 rad/s, FLAIR's scooping
+    pickup (see :class:`Skewer`), lift.
+
+    Where this differs from FLAIR, and why: FLAIR twirls at the densest point of a noodle
+    heatmap with a yaw of 90 deg plus an angle a small network estimates; a :class:`FoodItem`
+    carries no density map, so the point is the item's centroid and the yaw, which the roll makes
+    irrelevant to the twirl itself, is chosen for the pickup (away from the robot, aside near the
+    rim). The lowest point stays 2 mm above the plate (see :class:`Skewer`).
 
     Parameters:
         point_xy: twirl point, m (default: the item's centroid as the densest-pile estimate).
@@ -266,8 +306,7 @@ class Twirl(Skill):
         b.move("twirl", [b.key.moved(roll=-2 * math.pi * self.turns)], 0.03, CONTACT_LIMIT_N, contact=True,
                angular_speed_rad_s=self.roll_speed_rad_s, cruise_ramp_s=TWIRL_RAMP_S)
         face = _away_from_robot(dir2(ang)[:2], plate)
-        b.move("pickup", _pickup_arc(b.key, face, self.pickup_pitch_rad), 0.03, CONTACT_LIMIT_N, contact=True,
-               angular_speed_rad_s=0.8)
+        _pickup(b, face, self.pickup_pitch_rad)
         b.move("extract", [b.key.moved(pos=b.key.pos + [0, 0, self.approach_height_m + 0.02])], self.speed_m_s,
                EXTRACT_LIMIT_N)
         return self._plan(b.phases, food, plate)

@@ -7,6 +7,7 @@ without every skill repeating the arithmetic.
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -151,4 +152,23 @@ class PhaseBuilder:
                                  plate_press_m=plate_press_m))
         self.t = t + 0.02  # phases are separated in time: the next starts after this one ends
         self.key = a
+        return self
+
+    def path(self, name: str, key_at: Callable[[float], Key], duration_s: float, samples: int,
+             limit_force_n: float, contact: bool = False) -> PhaseBuilder:
+        """Append a phase following ``key_at(s)`` for s from 0 (the current key) to 1, timed by
+        one smootherstep over ``duration_s`` s: a curved motion (an arc, the arm and the wrist
+        moving together) that neither stops nor jerks between its samples, as a chain of
+        :meth:`move` segments would. ``samples`` points follow the first."""
+        if self._first:
+            raise ValueError("a plan cannot start with a path phase: move to its start first")
+        u = np.arange(1, samples + 1) / samples
+        w = u * u * u * (10 + u * (6 * u - 15))
+        keys = [key_at(float(x)) for x in w]
+        ts = self.t + duration_s * u
+        self.phases.append(Phase(name, ts, np.array([k.pos for k in keys]), np.array([k.quat for k in keys]),
+                                 np.array([k.pitch for k in keys]), np.array([k.roll for k in keys]),
+                                 limit_force_n=limit_force_n, contact=contact))
+        self.t = float(ts[-1]) + 0.02
+        self.key = keys[-1]
         return self

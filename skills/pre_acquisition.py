@@ -164,6 +164,15 @@ class Cut(Skill):
     blade along the cut line; a swift stroke down to the plate; roll +pi/8 ("tilt") and a 2 cm
     flick along the tool's +y that separates the pieces; retreat 3.5 cm up.
 
+    Where this differs from FLAIR, and why: FLAIR adds 25 deg to the cut's yaw for the incline of
+    its curved tines on their side; this fork model's tines are straight (the MuJoCo utensil, the
+    MPM fork), so the blade already lies along the cut line and the correction would turn it off
+    it. FLAIR tilts, then flicks; here the tilt and the flick are one motion, the motion the
+    simulated cut was validated with (the cut's separation in MPM, on which REPeat's cut gain
+    rests). FLAIR presses 9 mm below the surface of its compliant silicone plate; here
+    ``depth_below_plate_m`` does that when asked (up to FLAIR's 9 mm) and is 0 by default, the fork
+    2 mm above a rigid plate, which the kinematic validation would otherwise count as a collision.
+
     Parameters:
         point_xy: a point on the cut line, m (default: ``piece_length_m`` in from the item's end
             with more room to the rim, so that the flick has somewhere to put the piece; when

@@ -240,8 +240,39 @@ def test_twirl_pickup_tilts_aside_of_a_near_rim_but_never_toward_the_robot():
     pick = plan.phases[[p.name for p in plan.phases].index("pickup")]
     move = pick.tip_pos_m[-1, :2] - pick.tip_pos_m[0, :2]
     assert move @ d > 0.9 * np.linalg.norm(move)
-    # A 2 cm rim: the arc has risen above it ~38 mm out, plus the outer tines' offset and 5 mm.
-    assert need == pytest.approx(0.05 * math.sin(math.acos(1 - 0.018 / 0.05)) + 0.0075 + 0.0012 + 0.005, abs=1e-9)
+    # A 2 cm rim: how far the pickup carries the tip out before it has risen 18 mm (above the rim
+    # from 2 mm over the plate), plus the outer tines' offset and 5 mm.
+    rise = pick.tip_pos_m[:, 2] - pick.tip_pos_m[0, 2]
+    out = (pick.tip_pos_m[:, :2] - pick.tip_pos_m[0, :2]) @ d
+    margin = 0.0075 + 0.0012 + 0.005
+    below = rise <= 0.018
+    first_above = int(np.argmax(~below))
+    # between the plan's last sample under the rim's height and its first one over it
+    assert out[below].max() + margin <= need + 5e-4 and need <= max(out[below].max(), out[first_above]) + margin + 5e-4
+
+
+@pytest.mark.parametrize("skill", ["skewer", "twirl"])
+def test_the_pickup_is_flairs_the_arm_moves_the_pitch_axis_down_and_back_while_the_wrist_pitches(skill):
+    # FLAIR's scooping_pickup: the tool frame moves d/8 along the tines and 3d/4 back while the
+    # wrist pitches to 0.4 pi, d = 0.140083 m from the pitch axis to the tip
+    food = skills.FoodItem("banana" if skill == "skewer" else "spaghetti", (0.01, 0.02, 0.0), 0.3, (0.04, 0.03),
+                           0.02, 2e-5)
+    plan = skills.get(skill).for_food(food, PLATE).plan(food, PLATE)
+    pick = plan.phases[[p.name for p in plan.phases].index("pickup")]
+    d = 0.045083 + 0.095
+    R = [skills.geometry.matrix_from_quat(q) for q in pick.tip_quat]
+    # the pitch axis lies d up the tines from the tip (the tip frame's +z runs out of the tines)
+    axis = np.array([p - d * Rk[:, 2] for p, Rk in zip(pick.tip_pos_m, R, strict=True)])
+    face = R[0][:, 1]  # the face normal the tines tilt toward
+    start = pick.tip_pos_m[0] - d * np.array([0.0, 0.0, -1.0])  # before the pickup: tines straight down
+    moved = axis - start
+    share = (pick.pitch_rad - pick.pitch_rad[0]) / (pick.pitch_rad[-1] - pick.pitch_rad[0])
+    expect = share[:, None] * (-d / 8 * np.array([0.0, 0.0, 1.0]) - 0.75 * d * np.array([face[0], face[1], 0.0]))
+    assert np.allclose(moved, expect, atol=2e-3)
+    assert pick.pitch_rad[-1] == pytest.approx(0.4 * math.pi)
+    # the tip comes ~3 cm forward and rises ~8 cm
+    end = pick.tip_pos_m[-1] - pick.tip_pos_m[0]
+    assert end[2] == pytest.approx(d * (7 / 8 - math.cos(0.4 * math.pi)), abs=0.003)
 
 
 def _sauce(x=0.02, y=-0.01, height=0.03):
