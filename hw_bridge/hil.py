@@ -158,6 +158,8 @@ class HilWorld:
             self.ft = NetFtClient(("127.0.0.1", netft_link[0]), clock, calinfo_port=netft_link[1],
                                   counts_per_force=netft_link[2], counts_per_torque=netft_link[3],
                                   fault=datagram_fault)
+            if self.session is not None:  # from the first datagram on: the tare's readings count too
+                self.ft.log = self.session.datagram_log()
         else:
             self.ft = FtClient(self.bridge_bus, self.cal, clock, self.ids, send=self.endpoint.send)
         self.endpoint.clients = [c for c in (self.ft, self.utensil) if isinstance(c, FtClient | UtensilClient)]

@@ -78,12 +78,20 @@ class NetFtClient:
         response_timeout_s: a REQUEST-mode request with no record by then counts as timed out, s.
         fault: an optional :class:`DatagramFault` (HIL).
         sample_rate_hz: the box's internal sample rate, at which ft_sequence advances, Hz.
+        connect: False: no socket and no receiver thread, a decoder only (a replay feeds it the
+            logged datagrams through :meth:`on_datagram`).
+
+    Attributes:
+        log: callable(t_s, wall_s, direction, data) given every datagram the decoder sees
+            ("rx", after a HIL link fault) and every request sent ("tx"), or None: the session
+            log's :class:`~hw_bridge.records.DatagramLog`.
     """
 
     def __init__(self, address: tuple[str, int], clock: Clock, calinfo_port: int = netft.CALINFO_PORT,
                  mode: NetFtMode = NetFtMode.REQUEST, counts_per_force: int | None = None,
                  counts_per_torque: int | None = None, response_timeout_s: float = 0.02,
-                 fault: DatagramFault | None = None, sample_rate_hz: float = NETFT_SAMPLE_RATE_HZ):
+                 fault: DatagramFault | None = None, sample_rate_hz: float = NETFT_SAMPLE_RATE_HZ,
+                 connect: bool = True):
         self.address, self.clock, self.mode = (str(address[0]), int(address[1])), clock, NetFtMode(mode)
         self.calinfo_port = int(calinfo_port)
         self.expected_counts = (counts_per_force, counts_per_torque)
@@ -112,15 +120,20 @@ class NetFtClient:
         self._order = itertools.count()
         self._one_shot_done = False
         self._reorder_hold: bytes | None = None
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.connect(self.address)
-        self.sock.settimeout(0.001)
+        self.log: Callable[[float, float, str, bytes], None] | None = None
         self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._rx_loop, name="netft-rx", daemon=True)
-        self._thread.start()
+        self.sock: socket.socket | None = None
+        self._thread: threading.Thread | None = None
+        if connect:
+            self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            self.sock.connect(self.address)
+            self.sock.settimeout(0.001)
+            self._thread = threading.Thread(target=self._rx_loop, name="netft-rx", daemon=True)
+            self._thread.start()
 
     # -- receiver thread ------------------------------------------------------------------
     def _rx_loop(self) -> None:
+        assert self.sock is not None
         while not self._stop.is_set():
             if self._held and self._held[0][0] <= self.clock.now():
                 self.on_datagram(heapq.heappop(self._held)[2])
@@ -165,6 +178,9 @@ class NetFtClient:
 
     def on_datagram(self, data: bytes) -> None:
         t_wall = time.time()  # before the reading is visible: the control loop may stop on it at once
+        log = self.log
+        if log is not None:
+            log(self.clock.now(), t_wall, "rx", data)
         with self._lock:
             try:
                 rec = netft.decode_record(data)
@@ -221,8 +237,14 @@ class NetFtClient:
 
     # -- control thread -------------------------------------------------------------------
     def _send(self, cmd: netft.RdtCommand, count: int) -> None:
+        data = netft.encode_request(cmd, count)
+        log = self.log
+        if log is not None:
+            log(self.clock.now(), time.time(), "tx", data)
+        if self.sock is None:
+            return
         try:
-            self.sock.send(netft.encode_request(cmd, count))
+            self.sock.send(data)
         except OSError as e:  # no route, port unreachable: stale by the monitor's age limit
             with self._lock:
                 self._fail(f"cannot send to the Net F/T at {self.address[0]}:{self.address[1]}: {e}")
@@ -320,5 +342,7 @@ class NetFtClient:
         if self._streaming:
             self._send(netft.RdtCommand.STOP, 0)
         self._stop.set()
-        self._thread.join(1.0)
-        self.sock.close()
+        if self._thread is not None:
+            self._thread.join(1.0)
+        if self.sock is not None:
+            self.sock.close()

@@ -1,5 +1,6 @@
 """Records: the flight recorder (last 2 s of cycles, dumped on every safety stop) and the session
-log (all CAN traffic through python-can's ASC writer + a JSONL of cycles).
+log (all CAN traffic through python-can's ASC writer, every Net F/T datagram as a JSONL line of
+its bytes, and a JSONL of cycles).
 
 Off the control loop: the session log's writes (cycle lines, CAN frames, flight records) go
 through a queue to one writer thread, so a cycle only hands its record over; writing and
@@ -28,6 +29,10 @@ from .protocol import StopCause
 
 CYCLES_FILE = "cycles.jsonl"
 CAN_FILE = "can.asc"
+#: Every RDT datagram to and from a Net F/T box, one JSON line each: ``{"t": bridge clock s,
+#: "wall": time.time(), "dir": "rx" | "tx", "hex": the datagram's bytes}`` (only in sessions
+#: whose F/T is a Net F/T).
+NETFT_FILE = "netft.jsonl"
 HEADER_FILE = "session.json"
 SUMMARY_FILE = "summary.json"
 TARE_FILE = "tare.json"
@@ -149,9 +154,42 @@ class _FlushingWriter(can.Listener):
                 self._bg.put(self._writer.stop)
 
 
+class DatagramLog:
+    """The Net F/T's datagrams as they reached the bridge's decoder (after a HIL link fault) and
+    the requests it sent, written by the session's writer thread (:data:`NETFT_FILE`)."""
+
+    def __init__(self, path: Path, writer: BackgroundWriter):
+        self._file = open(path, "a")
+        self._bg = writer
+        self._lock = threading.Lock()
+        self.datagrams = 0
+        self.closed = False
+
+    def _write(self, line: str) -> None:
+        self._file.write(line)
+        self._file.flush()
+
+    def __call__(self, t_s: float, wall_s: float, direction: str, data: bytes) -> None:
+        """Queue one datagram (``direction`` "rx" or "tx") seen at bridge-clock time ``t_s``."""
+        with self._lock:
+            if self.closed:
+                return
+            self.datagrams += 1
+            line = json.dumps({"t": t_s, "wall": wall_s, "dir": direction, "hex": bytes(data).hex()},
+                              separators=(",", ":")) + "\n"
+            self._bg.put(lambda: self._write(line))
+
+    def stop(self) -> None:
+        with self._lock:
+            if not self.closed:
+                self.closed = True
+                self._bg.put(self._file.close)
+
+
 class SessionLog:
     """A session directory: ``session.json`` (header), ``can.asc`` (every frame the bridge sent
-    or received), ``cycles.jsonl`` (one line per cycle) and ``flight-*.json``.
+    or received), ``netft.jsonl`` (every Net F/T datagram, when the F/T is one: see
+    :meth:`datagram_log`), ``cycles.jsonl`` (one line per cycle) and ``flight-*.json``.
 
     Args:
         directory: created if missing; must not hold a previous session.
@@ -167,8 +205,15 @@ class SessionLog:
         self._cycles = open(self.dir / f"{CYCLES_FILE}.part", "a")
         self.writer = BackgroundWriter()
         self.can = _FlushingWriter(self.dir / f"part-{CAN_FILE}", self.writer)
+        self.datagrams: DatagramLog | None = None
         self.lines = 0
         self.closed = False
+
+    def datagram_log(self) -> DatagramLog:
+        """The session's Net F/T datagram log (``netft.jsonl``), opened on first use."""
+        if self.datagrams is None:
+            self.datagrams = DatagramLog(self.dir / f"part-{NETFT_FILE}", self.writer)
+        return self.datagrams
 
     def flush(self, timeout_s: float = 5.0) -> bool:
         """Wait until the writer thread has written (and flushed) everything queued so far."""
@@ -194,8 +239,12 @@ class SessionLog:
             return
         self.closed = True
         self.can.stop()
+        if self.datagrams is not None:
+            self.datagrams.stop()
         self.writer.close()  # every queued line and frame is written before the files are finished
         self._cycles.close()
         os.replace(self.dir / f"{CYCLES_FILE}.part", self.dir / CYCLES_FILE)
         os.replace(self.dir / f"part-{CAN_FILE}", self.dir / CAN_FILE)
+        if self.datagrams is not None:
+            os.replace(self.dir / f"part-{NETFT_FILE}", self.dir / NETFT_FILE)
         write_atomic(self.dir / SUMMARY_FILE, json.dumps(summary, indent=1))

@@ -194,11 +194,34 @@ def test_hil_cli_with_the_net_ft_reports_its_link_and_the_fault(capsys):
     assert rc == (0 if out["ok"] else 1)
 
 
-def test_a_net_ft_session_replays_its_decisions_and_says_the_ft_is_not_in_the_can_log(kinova_push, tmp_path, capsys):
+def test_a_net_ft_session_logs_every_datagram_and_replay_rebuilds_each_reading_from_them(kinova_push, tmp_path, capsys):
+    # the Net F/T's records are not on the CAN bus: the session logs each datagram the decoder
+    # saw (after the link fault) and each request, and the replay feeds them through the
+    # bridge's own Net F/T client: every force the bridge used, and the corrupt record's error
+    from hw_bridge.records import NETFT_FILE
+    from hw_bridge.replay import replay
+
     robot, plan, traj = kinova_push
     run = run_once(robot, plan, traj, fault="corrupt", fault_at_s=0.1, max_duration_s=3.0,
                    wall_at_m=default_wall_at_m(robot, plan), ft_backend=FtBackend.NETFT, log_dir=tmp_path / "corrupt")
     assert run.result.safety_stops
+    lines = (tmp_path / "corrupt" / NETFT_FILE).read_text().splitlines()
+    assert {json.loads(x)["dir"] for x in lines} == {"rx", "tx"}
+    rep = replay(tmp_path / "corrupt")
+    assert rep.same and rep.ft_link == "netft" and rep.netft_datagrams == len(lines)
+    assert rep.ft_readings_in_log >= rep.ft_seq_max > 20 and not rep.ft_mismatches and rep.ft_log_complete
+    assert rep.ft_error_from_log  # the corrupt record's error, the same as the bridge's (else a mismatch)
+    assert rep.can_log_complete is None  # the CAN log holds the utensil's frames only
     assert main(["replay", str(tmp_path / "corrupt")]) == 0
     text = capsys.readouterr().out
-    assert "same decisions at the same cycles" in text and "the F/T came over netft" in text
+    assert "same decisions at the same cycles" in text and "Net F/T log:" in text and "every reading" in text
+    # a force that is not the one the box sent is found
+    cyc = tmp_path / "corrupt" / "cycles.jsonl"
+    rows = cyc.read_text().splitlines()
+    k = next(i for i, r in enumerate(rows) if json.loads(r)["inputs"]["ft_seq"] > 10)
+    bad = json.loads(rows[k])
+    bad["inputs"]["force_n"] += 1.0
+    rows[k] = json.dumps(bad)
+    cyc.write_text("\n".join(rows) + "\n")
+    rep = replay(tmp_path / "corrupt")
+    assert rep.ft_mismatches and rep.ft_log_complete is False

@@ -52,14 +52,17 @@ def run(args: argparse.Namespace) -> int:
             print(f"replayed {rep.cycles} cycles of {d}" + (" (unfinished session)" if rep.crashed else ""))
             for k, kind, cause in rep.decisions:
                 print(f"  cycle {k:6d}: {kind}" + (f" ({cause})" if cause != "none" else ""))
-            if rep.can_log_complete is None:
-                print(f"CAN log: {rep.can_frames} frames; the F/T came over {rep.ft_link} (not in the CAN log): "
-                      "its readings are checked only through the recorded cycles")
+            whole = "every reading the bridge used is there" if rep.ft_log_complete else "READINGS MISSING"
+            if rep.ft_link == "ati_can":
+                print(f"CAN log: {rep.can_frames} frames, {rep.ft_readings_in_log} F/T readings ({whole})")
+            elif rep.ft_log_complete is None:
+                print(f"CAN log: {rep.can_frames} frames; no log of the {rep.ft_link} F/T's datagrams (a session "
+                      "written before they were logged): its readings are checked only through the recorded cycles")
             else:
-                print(f"CAN log: {rep.can_frames} frames, {rep.ft_readings_in_can} F/T readings "
-                      f"({'every reading the bridge used is there' if rep.can_log_complete else 'READINGS MISSING'})")
+                print(f"CAN log: {rep.can_frames} frames; Net F/T log: {rep.netft_datagrams} datagrams, "
+                      f"{rep.ft_readings_in_log} F/T readings ({whole})")
             print("same decisions at the same cycles" if rep.same else f"{len(rep.mismatches)} cycles DIFFER, first: {rep.mismatches[0]}")
         if len(reports) > 1:
-            ok = sum(rep.same and rep.can_log_complete is not False for _, rep in reports)
-            print(f"{ok}/{len(reports)} runs replayed with the same decisions and a complete CAN log")
-    return 0 if all(rep.same and rep.can_log_complete is not False for _, rep in reports) else 1
+            ok = sum(rep.same and rep.ft_log_complete is not False for _, rep in reports)
+            print(f"{ok}/{len(reports)} runs replayed with the same decisions and a complete F/T log")
+    return 0 if all(rep.same and rep.ft_log_complete is not False for _, rep in reports) else 1
