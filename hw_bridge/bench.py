@@ -97,7 +97,7 @@ def _stream(robot, plan, traj, rate_hz: float, seconds: float, log: bool = False
             devices: str = "process") -> dict:
     import tempfile
 
-    in_process = devices == "thread" or utensil is UtensilBackend.DYNAMIXEL
+    in_process = devices == "thread"
     cpu0 = cpu_times()
     with tempfile.TemporaryDirectory() as tmp:
         run = run_once(robot, plan, traj, rate_hz=rate_hz, realtime=True, max_duration_s=seconds,

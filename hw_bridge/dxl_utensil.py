@@ -173,7 +173,13 @@ class DynamixelUtensil:
     def _loop(self) -> None:
         next_t = time.monotonic()
         while not self._stop.is_set():
-            self.step()
+            try:
+                self.step()
+            except OSError as e:  # pyserial's SerialException: the adapter unplugged, the port gone
+                with self._lock:
+                    if self.error is None:
+                        self.error = f"Dynamixel: serial port {self.port.getPortName()} failed: {e}"
+                return  # the servos' state ages and the error stops the stream
             next_t += self.period_s
             time.sleep(max(0.0, next_t - time.monotonic()))
 
@@ -257,10 +263,19 @@ class DynamixelUtensil:
             self._do_estop()
 
     def close(self) -> None:
+        """Stop the worker and close the port."""
         self._stop.set()
         if self._thread is not None:
             self._thread.join(1.0)
+        try:
+            self.port.closePort()
+        except OSError:
+            pass  # already gone
 
+
+#: How long one read of the servos' port waits for the bytes it asks for, s (pyserial's timeout;
+#: the SDK's own packet timeout still decides when a reply is late).
+SERIAL_READ_TIMEOUT_S = 0.0005
 
 #: ``[devices] utensil_mode`` -> the servos' operating mode.
 MODE_OF_CONFIG = {"velocity": dx.OperatingMode.VELOCITY, "position": dx.OperatingMode.EXTENDED_POSITION}
@@ -288,4 +303,7 @@ def open_port(name: str, baud_rate: int = dx.BAUD_RATE):
         raise BackendUnavailable(f"cannot open the Dynamixel port {name}: {e}") from None
     if not ok:
         raise BackendUnavailable(f"cannot open the Dynamixel port {name} at {baud_rate} baud")
+    # The SDK reads with a zero timeout and spins until a status packet is whole: a read that
+    # waits a little on the port instead hands the interpreter to the control loop meanwhile.
+    port.ser.timeout = SERIAL_READ_TIMEOUT_S
     return port

@@ -18,7 +18,7 @@ from .ati import AtiIds, nano25_like_calibration
 from .backends import FtBackend, UtensilBackend
 from .bridge import BusEndpoint
 from .clock import MonotonicClock, SimClock
-from .dxl_utensil import DynamixelUtensil, dynamixel_options
+from .dxl_utensil import DynamixelUtensil, dynamixel_options, open_port
 from .errors import ConfigError
 from .executor import PlanExecutor, phase_specs
 from .faults import BUS_FAULTS, BusFault, FaultyBus, apply_device_fault, detection_window_s, stop_causes
@@ -88,14 +88,11 @@ class HilWorld:
         self.monitor_config, self.rate_hz = monitor_config, rate_hz
         n_arm = robot.n_arm
         if device_process is None:
-            # Real time with the CAN utensil: the devices leave the bridge's interpreter. The
-            # Dynamixel servos sit behind a fake serial port, which does not cross processes.
-            device_process = isinstance(clock, MonotonicClock) and self.utensil_backend is UtensilBackend.ODRIVE
+            # Real time: the devices leave the bridge's interpreter (the Dynamixel servos behind a
+            # pseudo-terminal, as behind their USB serial adapter).
+            device_process = isinstance(clock, MonotonicClock)
         if device_process and not isinstance(clock, MonotonicClock):
             raise ConfigError("device_process: the devices of a stepped-clock run are stepped by its clock, in this process")
-        if device_process and self.utensil_backend is not UtensilBackend.ODRIVE:
-            raise ConfigError(f"device_process: the {self.utensil_backend.value} utensil's fake serial port does not "
-                              "cross processes; use the odrive utensil or device_process=False")
         self.cal = nano25_like_calibration()
         self.ids = AtiIds()
         q0 = trajectory.q[0]
@@ -116,7 +113,7 @@ class HilWorld:
             self.bridge_bus = FaultyBus(inner, clock, bus_fault)
             peers = (inner.port,) + ((self.monitor_bus.port,) if self.monitor_bus is not None else ())
             self.devices = DeviceProcess(DeviceSpec(robot.name, plan, tuple(float(v) for v in q0), ft_source, wall_at_m,
-                                                    ft_tip_path_m, self.ft_backend, seed, peers))
+                                                    ft_tip_path_m, self.ft_backend, seed, peers, self.utensil_backend))
             inner.add_peer(self.devices.bus_port)
             self.arm = UdpArm(n_arm, self.devices.arm_port)
             self.axis_heartbeat_period_s = self.devices.heartbeat_period_s
@@ -145,7 +142,11 @@ class HilWorld:
         self.endpoint = BusEndpoint(self.bridge_bus, [], log=self.session.can if self.session else None)
         self.ft: FtClient | NetFtClient
         self.utensil: UtensilClient | DynamixelUtensil
-        if self.utensil_backend is UtensilBackend.DYNAMIXEL:
+        if self.utensil_backend is UtensilBackend.DYNAMIXEL and self.devices is not None:
+            assert self.devices.dynamixel_port is not None  # the child made the servos' pty
+            self.utensil = DynamixelUtensil(open_port(self.devices.dynamixel_port), clock, worker=True,
+                                            **dynamixel_options(self.robot))
+        elif self.utensil_backend is UtensilBackend.DYNAMIXEL:
             # on the stepped clock the servos move in its time and the utensil is read at its ticks
             stepped = isinstance(clock, SimClock)
             self.utensil = DynamixelUtensil(fake_port_handler(servos, clock.now), clock, worker=not stepped,
@@ -217,10 +218,10 @@ class HilWorld:
             self.runner.stop()
         if isinstance(self.arm, UdpArm):
             self.arm.close()
+        if isinstance(self.utensil, DynamixelUtensil):
+            self.utensil.close()  # before its servos' process: the port would vanish under its worker
         if self.devices is not None:
             self.devices.close()
-        if isinstance(self.utensil, DynamixelUtensil):
-            self.utensil.close()
         if isinstance(self.ft, NetFtClient):
             self.ft.close()
         if isinstance(self.ft_sim, SimNetFt):

@@ -140,12 +140,45 @@ def test_a_bad_wrench_source_is_refused_before_a_device_process_starts(push):
         HilWorld(robot, plan, traj, MonotonicClock(), ft_source=np.zeros((3, 4)), device_process=True)
 
 
-def test_the_dynamixel_utensil_keeps_its_devices_in_process(push):
+def test_the_dynamixel_servos_run_in_the_device_process_behind_a_pseudo_terminal(push):
+    """FLAIR's devices (a Net F/T, two Dynamixel servos) in real time: the servos answer on a
+    pty from the device process, as real ones behind their USB adapter; the push ends at the
+    wall, and a servo's lost heartbeat ends in its stop."""
     robot, plan, traj = push
-    from hw_bridge.clock import MonotonicClock
+    wall = default_wall_at_m(robot, plan)
+    kw = dict(realtime=True, rate_hz=250.0, ft_backend=FtBackend.NETFT, utensil_backend=UtensilBackend.DYNAMIXEL)
+    run = _undisturbed(lambda: run_once(robot, plan, traj, wall_at_m=wall, max_duration_s=12.0, **kw))
+    r = run.result
+    assert r.completed and not r.safety_stops, [(x["cause"], x["detail"], x["t_run_s"]) for x in r.safety_stop_records()]
+    assert [p["phase_name"] for p in r.phase_stops] == ["push"]
+    run = _undisturbed(lambda: run_once(robot, plan, traj, fault="utensil_heartbeat_loss", fault_at_s=0.2,
+                                        max_duration_s=3.0, **kw))
+    stops = run.result.safety_stops
+    assert stops and stops[0]["cause"] is StopCause.UTENSIL_HEARTBEAT and run.checks["after_fault"]
 
-    with pytest.raises(ConfigError, match="fake serial port"):
-        HilWorld(robot, plan, traj, MonotonicClock(), utensil_backend=UtensilBackend.DYNAMIXEL, device_process=True)
+
+def test_a_vanished_serial_port_is_a_sticky_utensil_error_not_a_dead_thread():
+    # a USB serial adapter pulled mid-run: pyserial raises in the worker; the error must reach
+    # the stop monitor (utensil_error) instead of killing the worker's thread with a traceback
+    import time
+
+    from hw_bridge.clock import MonotonicClock
+    from hw_bridge.dxl_utensil import DynamixelUtensil, open_port
+    from hw_bridge.sim.dynamixel import PtyServos, servo_pair
+
+    servos = PtyServos(servo_pair((0.0, 0.0)))
+    u = DynamixelUtensil(open_port(servos.path), MonotonicClock())
+    try:
+        u.arm([0.0, 0.0])
+        assert u.error is None
+        servos.stop()  # the other side of the port is gone
+        t_end = time.monotonic() + 2.0
+        while u.error is None and time.monotonic() < t_end:
+            u.set_position([0.0, 0.0], [0.0, 0.0])
+            time.sleep(0.005)
+        assert u.error is not None and "serial port" in u.error
+    finally:
+        u.close()
 
 
 @pytest.fixture(scope="module")

@@ -6,8 +6,9 @@ thread to get the GIL, compute the contact wrench and hand the frames to the bri
 thread. Real devices do not share the bridge's interpreter either. Here they run in a child
 process and reach the bridge as real ones would: the CAN nodes over a :class:`UdpBus` (the
 cable), the Net F/T over its own UDP socket, the arm over :class:`~hw_bridge.arm.udp_arm.UdpArm`
-(its network interface). A pipe carries what no cable does: the ports at start, the injected
-device faults, and the end.
+(its network interface), FLAIR's Dynamixel servos behind a pseudo-terminal (their USB serial
+adapter). A pipe carries what no cable does: the ports at start, the injected device faults,
+and the end.
 
 The child comes from a fork server that has imported the simulators once, so starting one costs
 a fork and loading the robot's model, not a new interpreter. As with any multiprocessing child,
@@ -25,11 +26,12 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from ..backends import FtBackend
+from ..backends import FtBackend, UtensilBackend
 from ..errors import HwBridgeError
 
 #: Modules the fork server imports once, so each device process starts warm.
-PRELOAD = ["hw_bridge.sim.device_process", "hw_bridge.sim.wrench", "hw_bridge.sim.netft", "robots"]
+PRELOAD = ["hw_bridge.sim.device_process", "hw_bridge.sim.wrench", "hw_bridge.sim.netft", "hw_bridge.sim.dynamixel",
+           "robots"]
 
 
 class DeviceProcessError(HwBridgeError):
@@ -42,7 +44,9 @@ class DeviceSpec:
     direction faces the wall); q0: (n_arm + 2,) start joints, rad; ft_source, wall_at_m,
     ft_tip_path_m: the F/T source (see :func:`~hw_bridge.sim.wrench.wrench_source`; a callable
     must be picklable, e.g. :func:`~hw_bridge.sim.wrench.no_wrench`); ft_backend: ATI CAN board or
-    Net F/T box; seed: the F/T noise; peers: the bridge-side UDP bus ports that get every frame."""
+    Net F/T box; seed: the F/T noise; peers: the bridge-side UDP bus ports that get every frame;
+    utensil_backend: two ODrive axes on the bus, or FLAIR's two Dynamixel servos behind a
+    pseudo-terminal (:class:`~hw_bridge.sim.dynamixel.PtyServos`)."""
 
     robot_name: str
     plan: object
@@ -53,6 +57,7 @@ class DeviceSpec:
     ft_backend: FtBackend
     seed: int
     peers: tuple
+    utensil_backend: UtensilBackend = UtensilBackend.ODRIVE
 
 
 class _ArmServer:
@@ -121,17 +126,27 @@ def _serve(spec: DeviceSpec, conn) -> None:
     from ..clock import MonotonicClock
     from ..faults import apply_device_fault
     from .devices import build_devices
+    from .dynamixel import PtyServos, servo_pair
     from .netft import SimNetFt
     from .runner import DeviceRunner
     from .udp_bus import UdpBus
 
+    pty = None
     try:
         # a bridge pinned to a CPU (the bench's --pin-cpu) leaves the devices every CPU
         os.sched_setaffinity(0, range(os.cpu_count() or 1))
         clock = MonotonicClock()
         robot = robots.load(spec.robot_name)
-        dev = build_devices(robot, spec.plan, np.asarray(spec.q0, float), clock, spec.ft_source, spec.wall_at_m,
-                            spec.ft_tip_path_m, spec.ft_backend, spec.seed, nano25_like_calibration(), AtiIds())
+        q0 = np.asarray(spec.q0, float)
+        servos = None
+        if spec.utensil_backend is UtensilBackend.DYNAMIXEL:
+            n = robot.n_arm
+            servos = servo_pair((float(q0[n]), float(q0[n + 1])), t0_s=clock.now())
+        dev = build_devices(robot, spec.plan, q0, clock, spec.ft_source, spec.wall_at_m,
+                            spec.ft_tip_path_m, spec.ft_backend, spec.seed, nano25_like_calibration(), AtiIds(),
+                            axes=servos)
+        if servos is not None:
+            pty = PtyServos(servos, clock.now)
         arm, axes, ft_sim = dev.arm, dev.axes, dev.ft_sim
         netft = ft_sim if isinstance(ft_sim, SimNetFt) else None
         bus = UdpBus(peers=spec.peers)
@@ -145,7 +160,8 @@ def _serve(spec: DeviceSpec, conn) -> None:
         raise
     conn.send(("ready", {"bus_port": bus.port, "arm_port": server.port,
                          "netft": None if netft is None else (netft.udp_port, netft.tcp_port, netft.cpf, netft.cpt),
-                         "heartbeat_period_s": axes[0].heartbeat_period_s}))
+                         "dynamixel_port": None if pty is None else pty.path,
+                         "heartbeat_period_s": getattr(axes[0], "heartbeat_period_s", 0.0)}))
     world = SimpleNamespace(ft_sim=ft_sim, axes=axes)
     try:
         while True:
@@ -162,9 +178,12 @@ def _serve(spec: DeviceSpec, conn) -> None:
         server.stop()
         if netft is not None:
             netft.stop()
+        if pty is not None:
+            pty.stop()
         bus.shutdown()
-    conn.send(("closed", {"runner_errors": runner.errors, "arm_targets": arm.targets,
-                          "utensil_setpoints": [a.setpoints for a in axes]}))
+    conn.send(("closed", {"runner_errors": runner.errors + ([] if pty is None else pty.errors),
+                          "arm_targets": arm.targets,
+                          "utensil_setpoints": [getattr(a, "setpoints", None) for a in axes]}))
 
 
 _CTX: multiprocessing.context.ForkServerContext | None = None
@@ -182,7 +201,8 @@ class DeviceProcess:
     """The parent's handle: starts the child and waits for its ports.
 
     Attributes (once started): bus_port, arm_port, netft ((udp, tcp, counts per force, counts per
-    torque) or None), heartbeat_period_s (the utensil axes').
+    torque) or None), dynamixel_port (the servos' pseudo-terminal, or None), heartbeat_period_s
+    (the utensil axes').
 
     Raises:
         DeviceProcessError: the child reported an error or did not answer within ``start_timeout_s``.
@@ -211,6 +231,7 @@ class DeviceProcess:
         self.bus_port: int = info["bus_port"]
         self.arm_port: int = info["arm_port"]
         self.netft: tuple | None = info["netft"]
+        self.dynamixel_port: str | None = info["dynamixel_port"]
         self.heartbeat_period_s: float = info["heartbeat_period_s"]
         self.closed_info: dict | None = None
 

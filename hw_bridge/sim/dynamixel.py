@@ -224,3 +224,59 @@ def fake_port_handler(servos: list[SimServo], now=time.monotonic):
 def servo_pair(pos_rad: tuple[float, float] = (0.0, 0.0), t0_s: float | None = None) -> list[SimServo]:
     """FLAIR's pitch (ID 50) and roll (ID 100) servos (their clock starts at ``t0_s``; default now)."""
     return [SimServo(dx.PITCH_ID, pos_rad[0], t0_s=t0_s), SimServo(dx.ROLL_ID, pos_rad[1], t0_s=t0_s)]
+
+
+class PtyServos:
+    """Servos behind a pseudo-terminal, as a USB serial adapter puts real ones behind a tty: the
+    bridge opens :attr:`path` with ``dynamixel_sdk`` (:func:`~hw_bridge.dxl_utensil.open_port`),
+    in another process if need be, and a thread here answers on the pty's other side through a
+    :class:`FakeSerial`. For a device process: the servos then share no interpreter with the
+    bridge, as real ones do not.
+
+    Raises:
+        OSError: no pseudo-terminal could be opened.
+    """
+
+    def __init__(self, servos: list[SimServo], now=time.monotonic):
+        import os
+        import tty
+
+        self.servos = servos
+        self._fake = FakeSerial(servos, now)
+        self._master, self._slave = os.openpty()
+        tty.setraw(self._slave)  # binary packets: no line discipline, no echo
+        self.path: str = os.ttyname(self._slave)
+        self._stop = threading.Event()
+        self.errors: list[str] = []
+        self._thread = threading.Thread(target=self._loop, name="sim-dynamixel-pty", daemon=True)
+        self._thread.start()
+
+    def _loop(self) -> None:
+        import os
+        import select
+
+        while not self._stop.is_set():
+            ready, _, _ = select.select([self._master], [], [], 0.05)
+            if not ready:
+                continue
+            try:
+                data = os.read(self._master, 4096)
+            except OSError as e:  # the pty was closed
+                if not self._stop.is_set():
+                    self.errors.append(repr(e))
+                return
+            self._fake.write(data)
+            out = self._fake.read(len(self._fake._tx)) if self._fake.in_waiting else b""
+            if out:
+                os.write(self._master, out)
+
+    def stop(self) -> None:
+        import os
+
+        self._stop.set()
+        self._thread.join(1.0)
+        for fd in (self._master, self._slave):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
