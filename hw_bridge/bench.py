@@ -196,7 +196,8 @@ def main(argv: list[str] | None = None) -> int:
                     _stream(robot, plan, traj, 500.0, a.seconds, devices=dev),
                     _stream(robot, plan, traj, 500.0, a.seconds, log=True, devices=dev),
                     _stream(robot, plan, traj, 500.0, a.seconds, ft=FtBackend.NETFT, devices=dev),
-                    _stream(robot, plan, traj, 500.0, a.seconds, ft=FtBackend.NETFT, utensil=UtensilBackend.DYNAMIXEL)]
+                    _stream(robot, plan, traj, 500.0, a.seconds, ft=FtBackend.NETFT, utensil=UtensilBackend.DYNAMIXEL,
+                            devices=dev)]
             for r in rows:
                 r["repeat"] = i
             repeats.append(rows)

@@ -31,7 +31,7 @@ def test_bench_short_run_reports_jitter_misses_and_stop_latency(capsys):
     assert ln["measured"] == 0 or ln["stop_latency_p50_ms"] > 0
     assert "cores" in out["machine"] and isinstance(out["meets_targets"], bool)
     assert out["devices"] == "process" and out["pinned"] == "unpinned" and not out["busy_core"]
-    assert [r["devices"] for r in out["streaming"]] == ["process"] * 4 + ["thread"]
+    assert [r["devices"] for r in out["streaming"]] == ["process"] * 5  # the Dynamixel servos too, behind a pty
 
 
 def test_bench_repeats_report_every_run_and_the_spread(capsys):
@@ -49,7 +49,7 @@ def test_bench_table(capsys):
     assert "jitter p50" in text and "stop latency" in text and "targets (issue 17):" in text
     assert " yes " in text and " no " in text  # the log column
     assert " netft " in text and "stop latency, Net F/T" in text
-    assert " process " in text and " thread " in text  # the devices column: the Dynamixel row stays in threads
+    assert " process " in text and " dynamixel " in text  # the devices column: every row in the device process
 
 
 def test_bench_in_threads_with_a_busy_core_and_pinned(capsys):
