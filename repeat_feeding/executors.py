@@ -80,13 +80,15 @@ def run_local(specs: Sequence, config: LoopConfig, threads: int | None = None) -
 
 
 def run_ray(specs: Sequence, config: LoopConfig, threads: int | None = None, address: str | None = None,
-            num_cpus: int | None = None) -> Iterator[PlateOutcome]:
+            num_cpus: int | None = None, task=None) -> Iterator[PlateOutcome]:
     """The plates as Ray tasks, yielded as they finish.
 
     Args:
         threads: CPUs each task asks Ray for and the simulation's threads in it (default 1).
         address: a running cluster ("auto", or "HOST:PORT"); None starts a local Ray on this
             machine (``num_cpus`` CPUs, no dashboard), shut down when the iterator ends.
+        task: the function each plate runs, ``task(spec, config, threads) -> PlateOutcome``
+            (default :func:`run_plate_task`).
     Raises:
         ExecutorUnavailable: Ray is not installed, or the cluster cannot be reached.
     """
@@ -106,9 +108,9 @@ def run_ray(specs: Sequence, config: LoopConfig, threads: int | None = None, add
         except (ConnectionError, RuntimeError, ValueError) as e:
             raise ExecutorUnavailable(f"cannot reach a Ray cluster at {address!r}: {e}") from None
         started = True
-    task = ray.remote(num_cpus=per_task, max_retries=RAY_MAX_RETRIES, retry_exceptions=False)(run_plate_task)
+    remote = ray.remote(num_cpus=per_task, max_retries=RAY_MAX_RETRIES, retry_exceptions=False)(task or run_plate_task)
     cfg = ray.put(config)
-    pending = {task.remote(spec, cfg, per_task): spec for spec in specs}
+    pending = {remote.remote(spec, cfg, per_task): spec for spec in specs}
     try:
         while pending:
             done, _ = ray.wait(list(pending), num_returns=1)
