@@ -128,6 +128,18 @@ class UtensilSpeed(enum.StrEnum):
     DRIVE = "drive"
 
 
+def parse_utensil_speed(v: UtensilSpeed | str) -> UtensilSpeed:
+    """The :class:`UtensilSpeed` of ``v``.
+
+    Raises:
+        ValueError: not one of its values (the message lists them).
+    """
+    try:
+        return UtensilSpeed(v)
+    except ValueError:
+        raise ValueError(f"utensil speed {v!r}; allowed: {', '.join(s.value for s in UtensilSpeed)}") from None
+
+
 #: ``[utensil.limits] drive_velocity`` when a config does not give it, rad/s (pitch, roll): the
 #: joint velocity of FLAIR's feeding_utensil.xacro (reference/kinematics.md section 5).
 UTENSIL_DRIVE_VELOCITY_RAD_S = (8.4, 8.4)
@@ -174,10 +186,7 @@ class RobotConfig:
         Raises:
             ValueError: a speed that is not one of :class:`UtensilSpeed`'s values.
         """
-        try:
-            speed = UtensilSpeed(speed)
-        except ValueError:
-            raise ValueError(f"utensil speed {speed!r}; allowed: {', '.join(v.value for v in UtensilSpeed)}") from None
+        speed = parse_utensil_speed(speed)
         v = self.utensil_drive_velocity if speed is UtensilSpeed.DRIVE else self.utensil_caps_velocity
         if v is None:
             return dataclasses.replace(self, utensil_speed=speed)

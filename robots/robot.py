@@ -10,7 +10,7 @@ import numpy as np
 
 from skills import Plate
 
-from .config import UTENSIL_JOINTS, JointLimits, RobotConfig, UtensilSpeed, config_paths, load_config
+from .config import UTENSIL_JOINTS, JointLimits, RobotConfig, UtensilSpeed, config_paths, load_config, parse_utensil_speed
 from .errors import RobotError, UnknownRobotError
 from .model import ENV_BITS, TINE_GEOMS, build_model
 from .transforms import Transform
@@ -150,7 +150,7 @@ def load(name: str, utensil_speed: UtensilSpeed | str | None = None) -> Robot:
         RobotConfigError / ModelFileError: the config or a model file is broken.
         ValueError: an unknown ``utensil_speed``.
     """
-    speed = None if utensil_speed is None else UtensilSpeed(_speed(utensil_speed))
+    speed = None if utensil_speed is None else parse_utensil_speed(utensil_speed)
     p = Path(name)
     if p.suffix == ".toml":
         if not p.is_file():
@@ -161,9 +161,3 @@ def load(name: str, utensil_speed: UtensilSpeed | str | None = None) -> Robot:
         raise UnknownRobotError(f"unknown robot {name!r}; available: {', '.join(paths)}")
     return _load_cached(str(paths[name]), paths[name].stat().st_mtime, speed)
 
-
-def _speed(v: UtensilSpeed | str) -> str:
-    allowed = [s.value for s in UtensilSpeed]
-    if str(v) not in allowed:
-        raise ValueError(f"utensil_speed = {v!r}; allowed: {', '.join(allowed)}")
-    return str(v)
