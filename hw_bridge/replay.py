@@ -115,6 +115,14 @@ class _FrameClock:
         raise RuntimeError("a replay only decodes logged frames: it does not wait")
 
 
+def _note_reading(client, readings: dict[int, float]) -> None:
+    """Keep the client's newest reading's |F| under its sequence number (a seq seen again is the
+    same reading)."""
+    r = client.latest
+    if r is not None:
+        readings[r.seq] = r.force_n
+
+
 def _reconstruct_ft(can_path: Path, header: dict, tare_path: Path, rep: ReplayReport):
     """Feed the logged F/T frames (requests sent, replies received) through the bridge's own F/T
     client with the recorded calibration and tare. Returns ({seq: |F| N}, first error) or None
@@ -128,7 +136,6 @@ def _reconstruct_ft(can_path: Path, header: dict, tare_path: Path, rep: ReplayRe
                       clock, ids, send=lambda m: None)
     client.bias = np.array(json.loads(tare_path.read_text())["bias_counts"], float)
     readings: dict[int, float] = {}
-    last = 0
     for msg in can.ASCReader(str(can_path)):
         rep.can_frames += 1
         clock.t = msg.timestamp
@@ -140,10 +147,7 @@ def _reconstruct_ft(can_path: Path, header: dict, tare_path: Path, rep: ReplayRe
                 client.note_request(msg.timestamp)
             continue
         client.on_message(msg)
-        r = client.latest
-        if r is not None and r.seq != last:
-            last = r.seq
-            readings[r.seq] = r.force_n
+        _note_reading(client, readings)
     rep.ft_readings_in_log = len(readings)
     return readings, client.error
 
@@ -165,7 +169,6 @@ def _reconstruct_netft(path: Path, header: dict, tare_path: Path, rep: ReplayRep
                          counts_per_torque=int(ft["counts_per_torque"]), connect=False)
     client.bias = np.array(json.loads(tare_path.read_text())["bias_counts"], float)
     readings: dict[int, float] = {}
-    last = 0
     with open(path) as f:
         for i, line in enumerate(f, 1):
             if not line.endswith("\n"):
@@ -180,10 +183,7 @@ def _reconstruct_netft(path: Path, header: dict, tare_path: Path, rep: ReplayRep
                 continue
             clock.t = t
             client.on_datagram(data)
-            r = client.latest
-            if r is not None and r.seq != last:
-                last = r.seq
-                readings[r.seq] = r.force_n
+            _note_reading(client, readings)
     rep.ft_readings_in_log = len(readings)
     return readings, client.error
 
