@@ -175,7 +175,7 @@ class DynamixelUtensil:
         while not self._stop.is_set():
             try:
                 self.step()
-            except OSError as e:  # pyserial's SerialException: the adapter unplugged, the port gone
+            except _PORT_ERRORS as e:  # the adapter unplugged, the port gone
                 with self._lock:
                     if self.error is None:
                         self.error = f"Dynamixel: serial port {self.port.getPortName()} failed: {e}"
@@ -272,6 +272,15 @@ class DynamixelUtensil:
         except OSError:
             pass  # already gone
 
+
+#: What a serial port that has gone away raises under the SDK: pyserial's SerialException (an
+#: OSError) from a read or write, or termios.error (not an OSError) from flushing its buffers.
+try:
+    import termios as _termios
+
+    _PORT_ERRORS: tuple[type[BaseException], ...] = (OSError, _termios.error)
+except ImportError:  # pragma: no cover - not POSIX
+    _PORT_ERRORS = (OSError,)
 
 #: How long one read of the servos' port waits for the bytes it asks for, s (pyserial's timeout;
 #: the SDK's own packet timeout still decides when a reply is late).
