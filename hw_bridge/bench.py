@@ -121,15 +121,24 @@ def _latency(robot, plan, traj, trials: int, seed: int, ft: FtBackend = FtBacken
     rng = np.random.default_rng(seed)
     zero = no_wrench  # no contact needed: the spike is the load
     lat = []
+    unmeasured = []  # why a trial gave no figure: what stopped it before the spike (a stall of the machine)
     for _ in range(trials):
         run = run_once(robot, plan, traj, fault="force_spike", fault_at_s=float(rng.uniform(0.03, 0.08)),
                        rate_hz=1000.0, realtime=True, ft_source=zero, max_duration_s=0.3, ft_backend=ft,
                        device_process=devices == "process")
         if run.stop_latency_ms is not None:
             lat.append(run.stop_latency_ms)
+        else:
+            first = run.result.safety_stop_records()[:1]
+            unmeasured.append(first[0]["cause"] if first else "no stop")
     a = np.array(lat) if lat else np.array([np.nan])
-    return {"ft": ft.value, "trials": trials, "measured": len(lat), "stop_latency_p50_ms": float(np.percentile(a, 50)),
+    return {"ft": ft.value, "trials": trials, "measured": len(lat), "unmeasured": unmeasured, "stop_latency_p50_ms": float(np.percentile(a, 50)),
             "stop_latency_p99_ms": float(np.percentile(a, 99)), "stop_latency_max_ms": float(np.max(a))}
+
+
+def _unmeasured(lat: dict) -> str:
+    u = lat["unmeasured"]
+    return f"; {len(u)} stopped before the spike ({', '.join(u)}: the machine stalled)" if u else ""
 
 
 def _start_busy_core():
@@ -245,11 +254,11 @@ def main(argv: list[str] | None = None) -> int:
                   f"{', '.join(str(v) for v in sp['deadline_misses'])}; {sp['safety_stops']} run(s) ended in a safety stop")
     print(f"stop latency (F/T frame over the limit -> STOP frame), {lat['measured']}/{lat['trials']} trials: "
           f"p50 {lat['stop_latency_p50_ms']:.3f} ms, p99 {lat['stop_latency_p99_ms']:.3f} ms, "
-          f"max {lat['stop_latency_max_ms']:.3f} ms")
+          f"max {lat['stop_latency_max_ms']:.3f} ms" + _unmeasured(lat))
     ln = lat_netft
     print(f"stop latency, Net F/T (record over the limit received -> STOP frame), {ln['measured']}/{ln['trials']} trials: "
           f"p50 {ln['stop_latency_p50_ms']:.3f} ms, p99 {ln['stop_latency_p99_ms']:.3f} ms, "
-          f"max {ln['stop_latency_max_ms']:.3f} ms")
+          f"max {ln['stop_latency_max_ms']:.3f} ms" + _unmeasured(ln))
     print("targets (issue 17): " + ", ".join(f"{k} {'met' if v else 'NOT met'}" for k, v in out["targets"].items())
           + f" -> {'all met' if out['meets_targets'] else 'NOT all met'}")
     return 0

@@ -76,11 +76,6 @@ class DynamixelUtensil:
         self.ph = sdk.PacketHandler(2.0)
         goal = dx.ADDR_GOAL_VELOCITY if self.mode is dx.OperatingMode.VELOCITY else dx.ADDR_GOAL_POSITION
         self._write = sdk.GroupSyncWrite(port, self.ph, goal, 4)
-        self._read = sdk.GroupSyncRead(port, self.ph, *dx.PRESENT_BLOCK)
-        self._read_hw = sdk.GroupSyncRead(port, self.ph, dx.ADDR_HARDWARE_ERROR, 1)
-        for i in self.ids:
-            self._read.addParam(i)
-            self._read_hw.addParam(i)
         self._lock = threading.Lock()
         self._setpoint: tuple[np.ndarray, np.ndarray] | None = None
         self._ok_t: list[float | None] = [None, None]
@@ -92,6 +87,7 @@ class DynamixelUtensil:
         self._vmax = [math.inf, math.inf]
         self.error: str | None = None
         self.failed_reads = 0
+        self.stale_replies = 0
         self._stop = threading.Event()
         self._estop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -199,28 +195,55 @@ class DynamixelUtensil:
             self._write.addParam(i, list(dx.le(int(round(v / dx.VELOCITY_UNIT_RAD_S)), 4)))
         self._write.txPacket()
 
+    def _sync_read(self, address: int, length: int) -> tuple[int, dict[int, bytes]]:
+        """One sync read of ``length`` bytes at ``address`` from both servos: the SDK's result code
+        and each servo's bytes. A status packet that is not this read's answer (another length: the
+        late answer to an earlier read that timed out) is skipped, not taken for this one's, which
+        the SDK's ``GroupSyncRead`` would do (a state read short of its bytes, or a hardware-error
+        read given the first byte of a current)."""
+        sdk = self.sdk
+        result = self.ph.syncReadTx(self.port, address, length, list(self.ids), len(self.ids), False)
+        if result != sdk.COMM_SUCCESS:
+            return result, {}
+        want = set(self.ids)
+        got: dict[int, bytes] = {}
+        while want:
+            pkt, result = self.ph.rxPacket(self.port, False)
+            if result != sdk.COMM_SUCCESS:
+                return result, got
+            n_params = sdk.DXL_MAKEWORD(pkt[sdk.PKT_LENGTH_L], pkt[sdk.PKT_LENGTH_H]) - 4  # less inst, error, CRC
+            if pkt[sdk.PKT_ID] not in want or n_params != length:
+                self.stale_replies += 1
+                continue
+            want.discard(pkt[sdk.PKT_ID])
+            got[pkt[sdk.PKT_ID]] = bytes(pkt[sdk.PKT_PARAMETER0 + 1:sdk.PKT_PARAMETER0 + 1 + length])
+        return result, got
+
     def _poll(self) -> None:
         """One sync read of both servos' state, one of their hardware error status; a read that
-        fails leaves both servos' last good state to age (the SDK answers a sync read whole)."""
-        result = self._read.txRxPacket()
+        fails leaves both servos' last good state to age (a sync read counts whole)."""
+        result, state = self._sync_read(*dx.PRESENT_BLOCK)
         if result != self.sdk.COMM_SUCCESS:
             self._failed(result)
             return
         now = self.clock.now()
-        hw_result = self._read_hw.txRxPacket()
+        hw_result, hw = self._sync_read(dx.ADDR_HARDWARE_ERROR, 1)
         hw_ok = hw_result == self.sdk.COMM_SUCCESS
         if not hw_ok:
             self._failed(hw_result)
+        start = dx.PRESENT_BLOCK[0]
+
+        def field(data: bytes, addr: int, size: int) -> int:
+            return dx.from_le(data[addr - start:addr - start + size])
+
         with self._lock:
             for k, i in enumerate(self.ids):
-                cur = self._read.getData(i, dx.ADDR_PRESENT_CURRENT, 2)
-                vel = self._read.getData(i, dx.ADDR_PRESENT_VELOCITY, 4)
-                pos = self._read.getData(i, dx.ADDR_PRESENT_POSITION, 4)
-                self._current[k] = dx.from_le(dx.le(cur, 2)) * dx.CURRENT_UNIT_A
-                self._vel[k] = dx.from_le(dx.le(vel, 4)) * dx.VELOCITY_UNIT_RAD_S
-                self._pos[k] = dx.from_le(dx.le(pos, 4)) * dx.PULSE_TO_RAD
+                data = state[i]
+                self._current[k] = field(data, dx.ADDR_PRESENT_CURRENT, 2) * dx.CURRENT_UNIT_A
+                self._vel[k] = field(data, dx.ADDR_PRESENT_VELOCITY, 4) * dx.VELOCITY_UNIT_RAD_S
+                self._pos[k] = field(data, dx.ADDR_PRESENT_POSITION, 4) * dx.PULSE_TO_RAD
                 if hw_ok:  # a servo is fresh only with both its state and its error status read
-                    self._hw[k] = int(self._read_hw.getData(i, dx.ADDR_HARDWARE_ERROR, 1))
+                    self._hw[k] = hw[i][0]
                     self._ok_t[k] = now
 
     def _failed(self, result: int) -> None:

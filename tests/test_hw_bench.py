@@ -22,13 +22,13 @@ def test_bench_short_run_reports_jitter_misses_and_stop_latency(capsys):
         stages = ["ft_request", "ft_wait", "decide", "send", "record", "heartbeat"]
         assert list(r["stage_p50_us"]) == stages and list(r["stage_p99_us"]) == stages
         assert all(r["stage_p99_us"][s] >= r["stage_p50_us"][s] >= 0 for s in stages)
-    lat = out["stop_latency"]
-    assert lat["measured"] >= 1 and lat["stop_latency_p50_ms"] > 0
-    # the Net F/T's trials are real time at 1 kHz too: a loaded machine may end both of two in an
-    # overrun before the spike; the figures are the bench's, the test checks they are reported
-    ln = out["stop_latency_netft"]
-    assert ln["ft"] == "netft" and ln["trials"] == 2 and 0 <= ln["measured"] <= 2
-    assert ln["measured"] == 0 or ln["stop_latency_p50_ms"] > 0
+    # the trials are real time at 1 kHz: a loaded machine may end both of two in an overrun before
+    # the spike; the figures are the bench's, the test checks each trial is a figure or a reason
+    for key, ft in (("stop_latency", "ati_can"), ("stop_latency_netft", "netft")):
+        lat = out[key]
+        assert lat["ft"] == ft and lat["trials"] == 2 and lat["measured"] + len(lat["unmeasured"]) == 2
+        assert set(lat["unmeasured"]) <= {"overrun", "ft_stale", "arm_fault"}, lat["unmeasured"]
+        assert lat["measured"] == 0 or lat["stop_latency_p50_ms"] > 0
     assert "cores" in out["machine"] and isinstance(out["meets_targets"], bool)
     assert out["devices"] == "process" and out["pinned"] == "unpinned" and not out["busy_core"]
     assert [r["devices"] for r in out["streaming"]] == ["process"] * 5  # the Dynamixel servos too, behind a pty

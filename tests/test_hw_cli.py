@@ -1,5 +1,6 @@
 """The `repeat-feeding hil` and `replay` commands: JSON fields, exit codes, errors."""
 import json
+import re
 
 import pytest
 
@@ -45,8 +46,10 @@ def test_without_a_log_dir_no_flight_record_is_claimed(capsys):
     main(["hil", "--robot", "franka_panda", "--skill", "push_pos_x", "--faults", "force_spike",
           "--fault-at", "0.1", "--clock", "sim"])
     text = capsys.readouterr().out
-    assert f"deadline misses {run['deadline_misses']:3d}"[:16] in text  # the text says it too
-    if out["deadline_misses"]:
+    # the text says it too (its own run's count: a second real-time run may miss other deadlines)
+    misses = re.search(r"deadline misses +(\d+)", text)
+    assert misses is not None
+    if int(misses.group(1)):
         assert "overran their 2.0 ms period" in text
 
 

@@ -18,7 +18,7 @@ from hw_bridge.sim.device_process import DeviceProcess, DeviceProcessError, Devi
 from hw_bridge.sim.udp_bus import UdpBus, decode_frame, encode_frame
 
 
-def _undisturbed(run_fn, tries: int = 3):
+def _undisturbed(run_fn, tries: int = 5):
     """A real-time run that the machine did not stall: a run stopped before its fault for lost
     real time (overrun), a stale F/T or the arm's dead-man (20 ms stalls of a loaded test
     machine, in the bridge's process or the devices') is run again, up to ``tries`` times; the

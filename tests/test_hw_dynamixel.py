@@ -106,6 +106,29 @@ def test_a_corrupt_status_packet_is_a_sticky_protocol_error(utensil):
     assert u.error is not None and "corrupt" in u.error
 
 
+@pytest.mark.parametrize("before", ["state", "hardware_error"])
+def test_a_late_answer_to_an_earlier_read_is_not_taken_for_this_ones(before):
+    """Under load a servo's answer to a read that timed out can arrive just before the next read's:
+    a one-byte hardware-error answer before the state read's, or a state answer (its current's low
+    byte 0x33) before the hardware-error read's. Each is skipped: the state is this read's, and no
+    false hardware error is raised."""
+    servos = servo_pair((0.1, -0.2))
+    u = DynamixelUtensil(fake_port_handler(servos), MonotonicClock(), worker=False)
+    try:
+        u.arm(np.array([0.1, -0.2]))
+        servos[0].pos_rad = 0.5
+        stale_state = dx.le(0x33, 2) + bytes(8)
+        late = ({dx.PRESENT_BLOCK[0]: dx.encode_status(servos[0].id, 0, b"\x00")} if before == "state"
+                else {dx.ADDR_HARDWARE_ERROR: dx.encode_status(servos[0].id, 0, stale_state)})
+        u.port.ser.late.update(late)
+        u.step()
+        s = u.status()
+        assert u.stale_replies == 1 and u.error is None and s.axis_error == (0, 0)
+        assert s.pos_rad[0] == pytest.approx(0.5, abs=1e-3) and max(s.hb_age_s) < 0.05
+    finally:
+        u.close()
+
+
 def test_the_estop_turns_both_torques_off(utensil):
     u, servos = utensil
     u.arm(np.array([0.1, -0.2]))

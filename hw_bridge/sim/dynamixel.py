@@ -120,6 +120,9 @@ class FakeSerial:
         self._lock = threading.Lock()
         self.errors: list[str] = []
         self.is_open = True
+        #: status packets that arrive late, keyed by the address of the sync read they arrive just
+        #: before the answer to (a servo's answer to an earlier read that timed out, under load)
+        self.late: dict[int, bytes] = {}
 
     # -- the pyserial surface the SDK uses --------------------------------------------------
     @property
@@ -183,6 +186,7 @@ class FakeSerial:
             return
         if inst == dx.Instruction.SYNC_READ and pkt.dxl_id == dx.BROADCAST_ID:
             addr, size = dx.from_le(p[0:2], False), dx.from_le(p[2:4], False)
+            self._tx += self.late.pop(addr, b"")
             for dxl_id in p[4:]:
                 target = self.servos.get(dxl_id)
                 if target is not None:
