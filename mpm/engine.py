@@ -49,7 +49,10 @@ W_FORK_LO, W_FORK_HI = 16, 19  # tip-frame bounding box of the fork boxes, m
 W_SIDE, W_SIDE_BAND, W_BLADE_LO, W_BLADE_HI = 24, 25, 26, 29
 # plane strain along y: 1 -> no velocity along y and no variation along it (a 2-D experiment)
 W_PLANE_STRAIN = 22
-WORLD = 32
+# the blade sheet's outline in the tip frame's x-z plane: three stations (z, x_lo, x_hi) from its
+# back to its tip, m, straight between them (the row of tines narrows toward the tips)
+W_BLADE_OUTLINE = 32
+WORLD = 41
 
 # crack layout (per copy): the plane a cut left, unit normal (3) and offset (1) (n . x = d,
 # scene frame) | two in-plane axes (3 + 3) | the mask's centre, the tip where the cut began (3),
@@ -97,10 +100,13 @@ def kinds_mask(kinds: set[int]) -> int:
 
 
 @ti.func
-def _box_sdf(p, c, h):
-    """Signed distance and outward unit normal of an axis-aligned box (centre c, half h)."""
-    d = p - c
-    q = ti.abs(d) - h
+def _box_sdf(p, c, h, angle, radius):
+    """Signed distance and outward unit normal of a box (centre c, half h) turned by ``angle``
+    about y and rounded by ``radius`` (the rounding inside h)."""
+    ca, sa = ti.cos(angle), ti.sin(angle)
+    d0 = p - c
+    d = ti.Vector([ca * d0[0] - sa * d0[2], d0[1], sa * d0[0] + ca * d0[2]])  # R^T (p - c)
+    q = ti.abs(d) - (h - radius)
     qo = ti.max(q, 0.0)
     out = qo.norm()
     inside = ti.min(ti.max(q[0], ti.max(q[1], q[2])), 0.0)
@@ -116,7 +122,8 @@ def _box_sdf(p, c, h):
         n[a] = ti.math.sign(d[a])
         if n[a] == 0:
             n[a] = 1.0
-    return out + inside, n
+    nw = ti.Vector([ca * n[0] + sa * n[2], n[1], -sa * n[0] + ca * n[2]])  # R n
+    return out + inside - radius, nw
 
 
 @ti.func
@@ -312,7 +319,8 @@ class Engine:
         fb.dense(ti.i, MAX_MATERIALS).place(self.mat_kind, self.mat_par)
         self.world = ti.field(ti.f32)  # ground / plate / skin / fork size (W_* layout)
         fb.dense(ti.i, WORLD).place(self.world)
-        self.fork_box = ti.Vector.field(6, ti.f32)  # centre (3), half extents (3), tip frame, m
+        # centre (3), half extents (3), tip frame, m; turn about y, rad; rounding radius, m
+        self.fork_box = ti.Vector.field(8, ti.f32)
         fb.dense(ti.i, MAX_FORK_BOXES).place(self.fork_box)
         self.fork_state = ti.field(ti.f32)  # per substep of a chunk, per copy: pose, velocity, sensor
         self.wrench = ti.Vector.field(6, ti.i64)  # per copy: impulse on fork (3), moment (3)
@@ -349,11 +357,21 @@ class Engine:
 
     @ti.func
     def _over_blade(self, pl):
-        """1 if a tip-frame point lies over the blade sheet (within its x and z extent), else 0."""
+        """1 if a tip-frame point lies over the blade sheet (within its outline in x-z), else 0."""
         out = 0
-        if (pl[0] >= self.world[W_BLADE_LO] and pl[0] <= self.world[W_BLADE_HI]
-                and pl[2] >= self.world[W_BLADE_LO + 2] and pl[2] <= self.world[W_BLADE_HI + 2]):
-            out = 1
+        z0, z1, z2 = self.world[W_BLADE_OUTLINE], self.world[W_BLADE_OUTLINE + 3], self.world[W_BLADE_OUTLINE + 6]
+        if pl[2] >= z0 and pl[2] <= z2:
+            k = W_BLADE_OUTLINE  # the span [z0, z1] or [z1, z2] that holds pl's z
+            if pl[2] > z1:
+                k = W_BLADE_OUTLINE + 3
+            za, zb = self.world[k], self.world[k + 3]
+            t = 0.0
+            if zb > za:
+                t = (pl[2] - za) / (zb - za)
+            x_lo = self.world[k + 1] + t * (self.world[k + 4] - self.world[k + 1])
+            x_hi = self.world[k + 2] + t * (self.world[k + 5] - self.world[k + 2])
+            if pl[0] >= x_lo and pl[0] <= x_hi:
+                out = 1
         return out
 
     @ti.func
@@ -580,7 +598,7 @@ class Engine:
                 nl = ti.Vector([0.0, 0.0, 1.0])
                 for bi in range(ti.cast(self.world[W_FORK_NBOX], ti.i32)):
                     bx = self.fork_box[bi]
-                    pb, nb = _box_sdf(pl, ti.Vector([bx[0], bx[1], bx[2]]), ti.Vector([bx[3], bx[4], bx[5]]))
+                    pb, nb = _box_sdf(pl, ti.Vector([bx[0], bx[1], bx[2]]), ti.Vector([bx[3], bx[4], bx[5]]), bx[6], bx[7])
                     if pb < phi:
                         phi, nl = pb, nb
                 if phi < fskin:

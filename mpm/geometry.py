@@ -2,10 +2,11 @@
 
 Numpy only; the engine evaluates the same shapes as signed distance fields on its grid.
 
-Fork. In the utensil tip frame ``fork_tip`` (skills.geometry: +z along the tines out of their
-tips, +x across the row of tines, +y the face normal) the fork occupies z in [-0.0985, 0]
-(FLAIR's fork_tip.stl AABB, kinematics.md section 5), 19 mm wide across x. We model it as
-boxes: four tines, the root bar that joins them, and the neck.
+Fork. The one fork geometry (:mod:`skills.fork`, the tip frame ``fork_tip``: +z along the tines
+out of their tips, +x across the row of tines, +y the face normal), which MuJoCo's utensil and the
+skills' clearance model use too: four capsule tines (30 mm, the row narrowing from 19 to 12 mm),
+the head bar behind them and the neck. Each part is a box turned about the tip frame's y and
+rounded by a radius: a box of half extents (r, r, l/2 + r) rounded by r is a capsule exactly.
 
 Sensor. The ATI Nano25 sits between the arm and the utensil base (paper, "Hardware"), i.e. at
 the ``forkbase`` frame of FLAIR's feeding_utensil.xacro. The chain forkbase -> fork_tip is
@@ -20,29 +21,65 @@ from functools import lru_cache
 
 import numpy as np
 
-from skills import Plate
+from skills import Plate, fork
 
 
 @dataclass(frozen=True)
 class Box:
-    """An axis-aligned box in the fork tip frame: centre (3,) and half extents (3,), m."""
+    """A box in the fork tip frame, turned about the tip frame's y and rounded.
+
+    Attributes:
+        center_m: centre (3,), m.
+        half_m: half extents (3,) in the box's own axes, m (the rounding is inside them).
+        angle_y_rad: turn about the tip frame's y, rad: the box's own z is (sin a, 0, cos a).
+        radius_m: rounding radius, m (0: sharp corners; (r, r, l/2 + r) with r: a capsule).
+    """
 
     center_m: tuple[float, float, float]
     half_m: tuple[float, float, float]
+    angle_y_rad: float = 0.0
+    radius_m: float = 0.0
+
+    def _rot(self) -> np.ndarray:
+        c, s = math.cos(self.angle_y_rad), math.sin(self.angle_y_rad)
+        return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+    def sdf(self, p: np.ndarray) -> np.ndarray:
+        """Signed distance (M,) of tip-frame points p (M, 3), m (negative inside)."""
+        p = np.atleast_2d(np.asarray(p, dtype=float))
+        local = (p - np.array(self.center_m)) @ self._rot()  # rows: R^T (p - c)
+        q = np.abs(local) - (np.array(self.half_m) - self.radius_m)
+        return np.linalg.norm(np.maximum(q, 0), axis=1) + np.minimum(q.max(axis=1), 0) - self.radius_m
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Tip-frame axis-aligned (lo (3,), hi (3,)) of the box, m."""
+        ext = np.abs(self._rot()) @ np.array(self.half_m)
+        c = np.array(self.center_m)
+        return c - ext, c + ext
+
+    @classmethod
+    def capsule(cls, part: fork.Capsule) -> Box:
+        """The box that is exactly the capsule ``part`` (its segment in the tip frame's x-z plane)."""
+        a, b = np.array(part.a_m), np.array(part.b_m)
+        d = b - a
+        if abs(d[1]) > 1e-12:
+            raise ValueError(f"capsule {part} leaves the x-z plane: a box turns about y only")
+        r = part.radius_m
+        mid = (a + b) / 2
+        return cls((float(mid[0]), float(mid[1]), float(mid[2])), (r, r, float(np.linalg.norm(d)) / 2 + r),
+                   float(math.atan2(d[0], d[2])), r)
 
 
 def _default_fork_boxes() -> tuple[Box, ...]:
-    tine_len, tine_w, thick = 0.040, 0.003, 0.002
-    width = 0.019
-    pitch = (width - tine_w) / 3  # centre-to-centre spacing of the four tines
-    tines = tuple(
-        Box((-1.5 * pitch + i * pitch, 0.0, -tine_len / 2), (tine_w / 2, thick / 2, tine_len / 2))
-        for i in range(4)
-    )
-    root = Box((0.0, 0.0, -tine_len - 0.005), (width / 2, thick / 2, 0.005))
-    neck_len = 0.0985 - tine_len - 0.010
-    neck = Box((0.0, 0.0, -tine_len - 0.010 - neck_len / 2), (0.004, 0.0015, neck_len / 2))
-    return tines + (root, neck)
+    bar = fork.head_bar()
+    return tuple(Box.capsule(t) for t in fork.tines()) + (Box(bar.center_m, bar.half_m), Box.capsule(fork.neck()))
+
+
+def _default_blade_outline() -> tuple[tuple[float, float, float], ...]:
+    bar = fork.head_bar()
+    back = bar.center_m[2] - bar.half_m[2]
+    w0, w1 = fork.ROW_WIDTH_ROOT_M / 2, fork.ROW_WIDTH_TIP_M / 2
+    return ((back, -w0, w0), (-fork.TINE_LENGTH_M, -w0, w0), (0.0, -w1, w1))
 
 
 @dataclass(frozen=True)
@@ -50,28 +87,54 @@ class ForkShape:
     """The fork as a union of boxes in the tip frame (at most 8 boxes).
 
     Attributes:
-        boxes: the boxes (default: FLAIR's fork, four tines, the root bar, the neck).
+        boxes: the boxes (default: the one fork geometry, four tines, the head bar, the neck).
         n_blade: the first ``n_blade`` boxes form the blade sheet, the thin part that cuts (the
-            tines and the root bar that joins them; their gaps are narrower than any grid
+            tines and the head bar that joins them; their gaps are narrower than any grid
             cell, so the engine's side-aware transfers treat the row as one sheet).
+        blade_outline: the sheet's outline in the tip frame's x-z plane, three stations from its
+            back to its tip: (z, x_lo, x_hi) each, m, straight between them (the row narrows
+            toward the tips). None: the blade boxes' bounding rectangle.
     """
 
     boxes: tuple[Box, ...] = field(default_factory=_default_fork_boxes)
     n_blade: int = 5
+    blade_outline: tuple[tuple[float, float, float], ...] | None = field(default_factory=_default_blade_outline)
+
+    def __post_init__(self):
+        if self.blade_outline is not None:
+            z = [st[0] for st in self.blade_outline]
+            if len(z) != 3 or any(b < a for a, b in zip(z, z[1:], strict=False)) or any(lo > hi for _, lo, hi in self.blade_outline):
+                raise ValueError(f"blade_outline {self.blade_outline!r}: three (z, x_lo, x_hi) stations, z rising, x_lo <= x_hi")
 
     def blade_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Tip-frame (lo (3,), hi (3,)) of the blade sheet, m."""
         k = max(1, min(self.n_blade, len(self.boxes)))
-        c = np.array([b.center_m for b in self.boxes[:k]])
-        h = np.array([b.half_m for b in self.boxes[:k]])
-        return (c - h).min(axis=0), (c + h).max(axis=0)
+        b = [box.bounds() for box in self.boxes[:k]]
+        return np.min([lo for lo, _ in b], axis=0), np.max([hi for _, hi in b], axis=0)
+
+    def blade_stations(self) -> np.ndarray:
+        """The sheet's outline (3, 3): rows (z, x_lo, x_hi) from its back to its tip, m."""
+        if self.blade_outline is not None:
+            return np.array(self.blade_outline, dtype=float)
+        lo, hi = self.blade_bounds()
+        return np.array([[lo[2], lo[0], hi[0]], [0.5 * (lo[2] + hi[2]), lo[0], hi[0]], [hi[2], lo[0], hi[0]]])
+
+    def over_blade(self, p: np.ndarray, tolerance_m: float = 0.0) -> np.ndarray:
+        """Whether tip-frame points p (M, 3) lie over the sheet's outline (its x-z extent, grown
+        by ``tolerance_m``), (M,) bool."""
+        p = np.atleast_2d(np.asarray(p, dtype=float))
+        st = self.blade_stations()
+        x_lo = np.interp(p[:, 2], st[:, 0], st[:, 1]) - tolerance_m
+        x_hi = np.interp(p[:, 2], st[:, 0], st[:, 2]) + tolerance_m
+        return ((p[:, 2] >= st[0, 0] - tolerance_m) & (p[:, 2] <= st[-1, 0] + tolerance_m)
+                & (p[:, 0] >= x_lo) & (p[:, 0] <= x_hi))
 
     def bounding_radius_m(self) -> float:
         """Radius of a sphere about the tip-frame origin that contains every box, m."""
         r = 0.0
         for b in self.boxes:
-            c, h = np.abs(np.array(b.center_m)), np.array(b.half_m)
-            r = max(r, float(np.linalg.norm(c + h)))
+            lo, hi = b.bounds()
+            r = max(r, float(np.linalg.norm(np.maximum(np.abs(lo), np.abs(hi)))))
         return r
 
     def sdf_local(self, p: np.ndarray) -> np.ndarray:
@@ -79,10 +142,7 @@ class ForkShape:
         p = np.atleast_2d(np.asarray(p, dtype=float))
         d = np.full(p.shape[0], np.inf)
         for b in self.boxes:
-            q = np.abs(p - np.array(b.center_m)) - np.array(b.half_m)
-            out = np.linalg.norm(np.maximum(q, 0), axis=1)
-            inside = np.minimum(q.max(axis=1), 0)
-            d = np.minimum(d, out + inside)
+            d = np.minimum(d, b.sdf(p))
         return d
 
 

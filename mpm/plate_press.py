@@ -29,12 +29,12 @@ def lower_edge_height(shape: ForkShape, tip_pos_m: np.ndarray, tip_quat: np.ndar
     for a tip pose in the plate frame (position (3,) m, quaternion (4,) w x y z).
 
     The edge is the lowest point of the sheet's cross-section at each place along the tines;
-    the sheet is a box, so the two ends of the edge bound it."""
+    the sheet's outline is straight between its stations, so the stations bound it."""
     lo, hi = shape.blade_bounds()
     R = matrix_from_quat(np.asarray(tip_quat, dtype=float))
     heights = []
-    for z in (lo[2], hi[2]):
-        corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])])
+    for z, x_lo, x_hi in shape.blade_stations():
+        corners = np.array([[x, y, z] for x in (x_lo, x_hi) for y in (lo[1], hi[1])])
         heights.append(float(np.min((corners @ R.T)[:, 2] + tip_pos_m[2])))
     return max(heights)
 
@@ -71,7 +71,6 @@ def swept_fraction(plan: SkillPlan, points_m: np.ndarray, shape: ForkShape | Non
     instant). Pure geometry (no simulation): how much of a cut's section a stroke sweeps."""
     shape = shape or ForkShape()
     lo, hi = shape.blade_bounds()
-    lo, hi = lo - tolerance_m, hi + tolerance_m
     ph = next((p for p in plan.phases if p.name == phase), None)
     if ph is None:
         raise ValueError(f"plan {plan.skill!r} has no phase {phase!r}; phases: {', '.join(p.name for p in plan.phases)}")
@@ -80,5 +79,6 @@ def swept_fraction(plan: SkillPlan, points_m: np.ndarray, shape: ForkShape | Non
     for t in np.linspace(ph.t_s[0], ph.t_s[-1], samples):
         s = plan.sample(float(t))
         local = (pts - s.tip_pos_m) @ matrix_from_quat(s.tip_quat)
-        swept |= np.all((local >= lo) & (local <= hi), axis=1)
+        swept |= ((local[:, 1] >= lo[1] - tolerance_m) & (local[:, 1] <= hi[1] + tolerance_m)
+                  & shape.over_blade(local, tolerance_m))
     return float(swept.mean())

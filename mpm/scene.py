@@ -377,14 +377,14 @@ class Scene:
         self._last_sample_t = self.time
         self._next_sample_t = self.time + self._ft_period
         self._world[E.W_FORK_R] = self.fork_shape.bounding_radius_m()
-        c = np.array([b.center_m for b in self.fork_shape.boxes])
-        h = np.array([b.half_m for b in self.fork_shape.boxes])
-        self._world[E.W_FORK_LO:E.W_FORK_LO + 3] = (c - h).min(0)
-        self._world[E.W_FORK_HI:E.W_FORK_HI + 3] = (c + h).max(0)
+        bounds = [b.bounds() for b in self.fork_shape.boxes]
+        self._world[E.W_FORK_LO:E.W_FORK_LO + 3] = np.min([lo for lo, _ in bounds], axis=0)
+        self._world[E.W_FORK_HI:E.W_FORK_HI + 3] = np.max([hi for _, hi in bounds], axis=0)
         self._world[E.W_FORK_NBOX] = len(self.fork_shape.boxes)
         blo, bhi = self.fork_shape.blade_bounds()
         self._world[E.W_BLADE_LO:E.W_BLADE_LO + 3] = blo
         self._world[E.W_BLADE_HI:E.W_BLADE_HI + 3] = bhi
+        self._world[E.W_BLADE_OUTLINE:E.W_BLADE_OUTLINE + 9] = self.fork_shape.blade_stations().ravel()
         self._world[E.W_SIDE] = 1.0 if self.side_aware_fork else 0.0
         if self._eng is not None:
             self._push_world()
@@ -454,9 +454,9 @@ class Scene:
         eng.mat.from_numpy(mat)
         eng.mat_kind.from_numpy(kinds)
         eng.mat_par.from_numpy(pars)
-        boxes = np.zeros((E.MAX_FORK_BOXES, 6), np.float32)
+        boxes = np.zeros((E.MAX_FORK_BOXES, 8), np.float32)
         for i, b in enumerate(self.fork_shape.boxes):
-            boxes[i, :3], boxes[i, 3:] = b.center_m, b.half_m
+            boxes[i, :3], boxes[i, 3:6], boxes[i, 6], boxes[i, 7] = b.center_m, b.half_m, b.angle_y_rad, b.radius_m
         eng.fork_box.from_numpy(boxes)
         eng.fork_state.from_numpy(np.zeros((E.FORK_CHUNK, eng.batch, E.FORK_STATE), np.float32))
         eng.bad.fill(E.NO_BAD)

@@ -9,6 +9,7 @@ constraint (mink's DoF-freezing task), so the arm alone places the tip.
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import mink
@@ -163,6 +164,25 @@ class TipIK:
         qn = cfg.q[r.qpos_idx].copy()
         return IKResult(qn, pos_err, rot_err, it, pos_err < self.pos_tol_m and rot_err < self.rot_tol_rad)
 
+    def _wrapped(self, res: IKResult) -> IKResult:
+        """A start posture with each joint whose range spans a whole turn or more (a continuous
+        joint given +-2 pi, as a Kinova's) turned by whole turns to the angle within its range
+        nearest home: the same pose, the angle a controller reports. Mink's QP sees such a
+        joint as unlimited and may land a turn beyond it."""
+        r = self.robot
+        lo, hi, home = r.limits.position_min, r.limits.position_max, r.home
+        q = res.q.copy()
+        turn = 2 * np.pi
+        for j in range(r.n_arm):
+            if hi[j] - lo[j] < turn - 1e-9 or lo[j] <= q[j] <= hi[j]:
+                continue
+            k = np.round((home[j] - q[j]) / turn)
+            cands = q[j] + turn * (k + np.arange(-2, 3))
+            inside = cands[(cands >= lo[j]) & (cands <= hi[j])]
+            if inside.size:
+                q[j] = inside[np.argmin(np.abs(inside - home[j]))]
+        return dataclasses.replace(res, q=q)
+
     def solve_global(self, target: Transform, pitch_rad: float, roll_rad: float, seeds: int = 12,
                      seed: int = 0) -> IKResult:
         """IK from the home posture, and if that lands in a local minimum, from seeded random
@@ -170,7 +190,7 @@ class TipIK:
         best residual if none converged). Deterministic for a given ``seed``."""
         r = self.robot
         home = r.home
-        best = self.solve(target, pitch_rad, roll_rad, home, dt_s=2.0, max_iters=200, posture=home)
+        best = self._wrapped(self.solve(target, pitch_rad, roll_rad, home, dt_s=2.0, max_iters=200, posture=home))
         if best.converged and not self.collides(best.q):
             return best
         rng = np.random.default_rng(seed)
@@ -180,7 +200,7 @@ class TipIK:
         for _ in range(seeds):
             q0 = home.copy()
             q0[: r.n_arm] = rng.uniform(lo[: r.n_arm], hi[: r.n_arm])
-            res = self.solve(target, pitch_rad, roll_rad, q0, dt_s=2.0, max_iters=150, posture=q0)
+            res = self._wrapped(self.solve(target, pitch_rad, roll_rad, q0, dt_s=2.0, max_iters=150, posture=q0))
             if res.converged and not self.collides(res.q):
                 found.append(res)
                 if len(found) >= 3:

@@ -24,13 +24,15 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from skills import fork
+
 from .config import RobotConfig
 from .errors import ModelFileError, RobotConfigError
 from .transforms import Transform, rot_x
 
 UTENSIL_XML = Path(__file__).parent / "models" / "utensil" / "utensil.xml"
 ARM_BITS, UTENSIL_BITS, ENV_BITS = (1, 7), (2, 5), (4, 3)
-TINE_GEOMS = ("tine_0", "tine_1", "tine_2", "tine_3", "utensil_head_col")
+TINE_GEOMS = tuple(f"tine_{i}" for i in range(fork.TINE_COUNT)) + ("utensil_head_col",)
 PLATE_THICKNESS_M = 0.008
 RIM_SEGMENTS = 24
 RIM_WIDTH_M = 0.012
@@ -215,6 +217,31 @@ def _add_camera(spec: mujoco.MjSpec, cfg: RobotConfig) -> None:
     c.principal_length = [(cam.cx - cam.width / 2) * 1e-6, (cam.cy - cam.height / 2) * 1e-6]
 
 
+def _add_fork(utensil: mujoco.MjSpec) -> None:
+    """The fork's neck, head bar and tines on the roll link, from the one fork geometry
+    (:mod:`skills.fork`, tip frame) placed at the utensil's ``fork_tip`` site."""
+    tip = utensil.site("fork_tip")
+    flat = np.zeros(9)
+    mujoco.mju_quat2Mat(flat, np.asarray(tip.quat, dtype=float))
+    R = flat.reshape(3, 3)
+    p0 = np.asarray(tip.pos, dtype=float)
+
+    def at(p) -> np.ndarray:
+        return p0 + R @ np.asarray(p, dtype=float)
+
+    roll = utensil.body("utensil_roll_link")
+    capsule = mujoco.mjtGeom.mjGEOM_CAPSULE
+    nk = fork.neck()
+    roll.add_geom(name="utensil_neck_col", type=capsule, fromto=np.concatenate([at(nk.a_m), at(nk.b_m)]),
+                  size=[nk.radius_m, 0, 0])
+    bar = fork.head_bar()
+    roll.add_geom(name="utensil_head_col", type=mujoco.mjtGeom.mjGEOM_BOX, pos=at(bar.center_m),
+                  quat=np.asarray(tip.quat, dtype=float), size=list(bar.half_m))
+    for i, t in enumerate(fork.tines()):
+        roll.add_geom(name=f"tine_{i}", type=capsule, fromto=np.concatenate([at(t.a_m), at(t.b_m)]),
+                      size=[t.radius_m, 0, 0])
+
+
 def build_spec(cfg: RobotConfig) -> mujoco.MjSpec:
     """The uncompiled model of one embodiment (arm + utensil + table + plate + camera)."""
     spec = _arm_spec(cfg)
@@ -246,6 +273,7 @@ def build_spec(cfg: RobotConfig) -> mujoco.MjSpec:
     if not UTENSIL_XML.is_file():
         raise ModelFileError(f"utensil model {UTENSIL_XML} does not exist")
     utensil = mujoco.MjSpec.from_file(str(UTENSIL_XML))
+    _add_fork(utensil)
     frame = flange.add_frame(pos=mount.p, quat=mount.quat)
     # Attach under a temporary prefix (MuJoCo warns about empty prefixes), then restore the
     # utensil's own names: the contract names are utensil_pitch, utensil_roll, fork_tip.

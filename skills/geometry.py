@@ -9,6 +9,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
+from . import fork
+
 
 def quat_from_matrix(R: np.ndarray) -> np.ndarray:
     """(3, 3) rotation matrix -> (4,) unit quaternion (w, x, y, z) with w >= 0."""
@@ -128,15 +130,15 @@ def tip_quat(frame_quat: np.ndarray, pitch_rad: float, roll_rad: float) -> np.nd
     return quat_from_matrix(R)
 
 
-#: Fork head geometry in the tip frame (mirrors robots/models/utensil/utensil.xml): tine centre
-#: lines at row offsets +-2.5 and +-7.5 mm, from 32.6 mm behind the tip to the tip, radius
-#: 1.2 mm; the head bar 33 mm behind the tip, +-9.5 mm across, +-1.5 mm thick.
-TINE_ROW_HALF_SPAN_M = 0.0075
-TINE_RADIUS_M = 0.0012
-TINE_LENGTH_M = 0.0338
-_HEAD_CORNERS = np.array([[sx * 0.0095, sy * 0.0015, -0.033 + sz * 0.003]
-                          for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
-_TINE_ENDS = np.array([[sx * TINE_ROW_HALF_SPAN_M, 0.0, -s] for sx in (-1, 1) for s in (0.0012, TINE_LENGTH_M)])
+#: The fork head as the clearance model sees it (the one geometry, :mod:`skills.fork`): the tines'
+#: centre-line ends and radius, and the head bar's corners. The neck behind the head is left out:
+#: it is never the lowest point of a plan's fork (FLAIR's rises behind the head).
+TINE_RADIUS_M = fork.TINE_RADIUS_M
+TINE_LENGTH_M = fork.TINE_LENGTH_M
+#: Half the span of the tines' centre lines across the row, at its widest (the head bar), m.
+TINE_ROW_HALF_SPAN_M = float(np.abs(fork.tine_centre_x(True)).max())
+_HEAD_CORNERS = fork.head_bar().corners()
+_TINE_ENDS = np.array([end for t in fork.tines() for end in (t.a_m, t.b_m)])
 _Z_UP = np.array([0.0, 0.0, 1.0])
 _Z_UP.flags.writeable = False  # a shared default argument
 

@@ -13,12 +13,12 @@ from typing import ClassVar
 
 import numpy as np
 
+from . import fork
 from .acquisition import APPROACH_LIMIT_N, CONTACT_LIMIT_N, DIP_PITCH_RAD, EXTRACT_LIMIT_N, PLATE_CLEARANCE_M
 from .base import Range, Skill, SkillKind, dir2, frame_down, free_run, half_extent_along, rim_distance, toward_robot, xy3
 from .build import Key, PhaseBuilder
 from .errors import ParameterError
 from .food import FoodItem, Plate
-from .geometry import TINE_LENGTH_M
 from .plan import SkillPlan
 
 #: Push stop: the phase ends when the F/T force magnitude crosses this (the food meets the wall
@@ -31,19 +31,18 @@ PUSH_LIMIT_N = 15.0
 GAP_M = 0.012
 #: Closest the tip may come to the rim's inner face, m.
 RIM_MARGIN_M = 0.015
-#: Horizontal reach of the tines at the cut's pitch (the row slopes 18 deg from the tip), m.
-CUT_BLADE_REACH_M = TINE_LENGTH_M * math.sin(DIP_PITCH_RAD)
+#: Horizontal reach of the blade (the tines and the head bar behind them, :data:`skills.fork.BLADE_LENGTH_M`)
+#: at the cut's pitch (the row slopes 18 deg from the tip), m.
+CUT_BLADE_REACH_M = fork.BLADE_LENGTH_M * math.sin(DIP_PITCH_RAD)
 #: How far the tip goes past the far side of the item, m (FLAIR's 5 mm; the simulation needs
 #: about a grid cell of blade beyond the food, or the far edge welds back around the tip).
 CUT_TIP_OVERHANG_M = 0.005
-#: Widest item cut straight across, m: the tines' reach less 2 mm. A wider item has a corner cut
-#: off instead, along a chord of :data:`CUT_CORNER_CHORD_M` (a perceived footprint's rectangle
-#: stands a few mm proud of the real, rounded corner, so the piece comes out smaller than the
-#: chord's triangle; a shorter chord leaves a crumb). With the tip 5 mm past the far side, the
-#: utensil's 33.8 mm tines end up to 3 mm short of the near side of the widest section (the
-#: simulated blade is longer and spans it); on the robot the head bar behind the tines (1.5 mm
-#: more) and the compliant plate may take part of that strip (not verified on hardware).
-CUT_CHORD_MAX_M = CUT_BLADE_REACH_M - 0.002
+#: Widest item cut straight across, m: what the blade spans with its tip 5 mm past the far side.
+#: A wider item has a corner cut off instead, along a chord of :data:`CUT_CORNER_CHORD_M` (a
+#: perceived footprint's rectangle stands a few mm proud of the real, rounded corner, so the
+#: piece comes out smaller than the chord's triangle; a shorter chord leaves a crumb, and at the
+#: loop's 6 mm grid a 26.5 mm chord's piece did not come off in simulation).
+CUT_CHORD_MAX_M = CUT_BLADE_REACH_M - CUT_TIP_OVERHANG_M
 CUT_CORNER_CHORD_M = CUT_CHORD_MAX_M
 
 

@@ -26,7 +26,7 @@ from repeat_feeding.simulate import Quality, speedup_for, window_plan
 from skills.plan import concatenate
 
 PLATE = skills.Plate()
-BLOCK = (0.06, 0.03, 0.02)  # x (major axis), y, z, m
+BLOCK = (0.06, 0.025, 0.02)  # x (major axis), y (within the tines' straight-across reach), z, m
 
 
 def _block(food: str, block=BLOCK) -> skills.FoodItem:
@@ -48,7 +48,7 @@ def test_the_simulated_stroke_sweeps_the_whole_section():
     cut = skills.get("cut").for_food(food, PLATE)
     plan = cut.plan(food, PLATE)
     # As planned for a rigid plate, the sloping edge leaves a strip under its raised end uncut.
-    assert swept_fraction(plan, _section(cut)) < 0.8
+    assert swept_fraction(plan, _section(cut)) < 0.9  # a fifth of the section here
     sim = press_to_plate(plan, mpm.geometry.ForkShape())
     assert swept_fraction(sim, _section(cut)) == 1.0
     end = [p for p in sim.phases if p.name == "cut"][0]

@@ -9,13 +9,17 @@ from mpm.geometry import ForkShape, PlateShape, rotation_log
 
 
 def test_fork_matches_flairs_utensil_extents():
+    """FLAIR's fork: 19 mm across the head, 30 mm tines whose row narrows to 12 mm at the tips."""
     f = ForkShape()
-    lo = np.min([np.array(b.center_m) - b.half_m for b in f.boxes], axis=0)
-    hi = np.max([np.array(b.center_m) + b.half_m for b in f.boxes], axis=0)
-    assert hi[0] - lo[0] == pytest.approx(0.019)  # 19 mm across the tines
-    assert lo[2] == pytest.approx(-0.0985) and hi[2] == pytest.approx(0.0)  # fork_tip.stl along -z
-    d = f.sdf_local(np.array([[-0.008, 0, -0.02], [0.0, 0, -0.02], [-0.008, 0.01, -0.02], [0, 0, -0.07]]))
-    assert d[0] < 0 and 0 < d[1] < 0.002 and d[2] == pytest.approx(0.009) and d[3] < 0  # tine, gap, face, neck
+    d = f.sdf_local(np.array([[-0.0095, 0, -0.033], [0.0016, 0, 0.0], [-0.006, 0, -0.0012], [0.0, 0, -0.02],
+                              [-0.004, 0.01, -0.02], [0, 0, -0.07], [0.0, 0, 0.001]]))
+    assert d[:3] == pytest.approx([0.0, 0.0, 0.0], abs=5e-5)  # the bar's edge, an inner tip, an outer tip's edge
+    assert 0 < d[3] < 0.002 and d[4] == pytest.approx(0.0088, abs=2e-4) and d[5] < 0  # gap, face, neck
+    assert d[6] > 0.0009  # nothing beyond the tips
+    lo, hi = f.blade_bounds()
+    assert hi[0] - lo[0] == pytest.approx(0.019, abs=3e-4) and lo[2] == pytest.approx(-0.036)
+    over = f.over_blade(np.array([[0.009, 0, -0.031], [0.009, 0, -0.002], [0.0055, 0, -0.002]]))
+    assert over.tolist() == [True, False, True]  # the sheet narrows toward the tips
 
 
 def test_plate_is_a_dish_with_a_rim():

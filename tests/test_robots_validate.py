@@ -1,6 +1,7 @@
 """Validation: produced trajectories respect the limits; colliding / unreachable / malformed
 trajectories are reported with the right reason."""
 import json
+import re
 
 import numpy as np
 import pytest
@@ -125,7 +126,9 @@ def test_a_declared_press_into_the_plate_is_accepted_and_no_more():
                                   plan.params, plan.plate, plan.food)
     rep = robots.validate(r, undeclared)
     assert not rep.feasible
-    assert any("tines touch the plate" in s and "7.0 mm deep" in s for s in rep.reasons), rep.reasons
+    deep = [float(m.group(1)) for s in rep.reasons if "tines touch the plate" in s
+            for m in [re.search(r"([0-9.]+) mm deep", s)] if m]
+    assert deep and deep[0] == pytest.approx(7.0, abs=0.5), rep.reasons  # the declared press, undeclared
     # Declared shallower than it goes: rejected by the difference, not by rounding.
     shallow = skills.SkillPlan(plan.skill, tuple(
         dataclasses.replace(p, plate_press_m=0.003 if p.plate_press_m is not None else None) for p in plan.phases),

@@ -91,7 +91,7 @@ def test_push_runs_along_its_axis_and_ends_on_force(name, direction):
 
 
 def test_cut_line_crosses_major_axis_and_leaves_a_bite_sized_piece():
-    food = skills.FoodItem("jello", (0.0, 0.0, 0.0), 0.0, (0.08, 0.03), 0.025, 6e-5, bite_sized=False)
+    food = skills.FoodItem("jello", (0.0, 0.0, 0.0), 0.0, (0.08, 0.025), 0.025, 5e-5, bite_sized=False)
     c = skills.Cut.for_food(food, PLATE)
     assert math.isclose(math.cos(c.line_angle_rad - food.major_axis_rad), 0.0, abs_tol=1e-9)
     # The cut point is one piece length in from the end nearest the robot (plate-frame -x here).
@@ -108,14 +108,14 @@ def test_cut_line_crosses_major_axis_and_leaves_a_bite_sized_piece():
 def test_cut_takes_the_end_with_room_and_flicks_the_piece_away_from_the_rest():
     # The end nearest the robot (-x) is against the rim: the piece is cut off the open end and
     # the flick moves it away from the rest of the item (into the open, not over the rim).
-    food = skills.FoodItem("tofu", (-0.06, 0.0, 0.0), 0.0, (0.09, 0.03), 0.02, 5e-5, "wall", bite_sized=False)
+    food = skills.FoodItem("tofu", (-0.06, 0.0, 0.0), 0.0, (0.09, 0.025), 0.02, 4.5e-5, "wall", bite_sized=False)
     c = skills.Cut.for_food(food, PLATE)
     assert c.point_xy[0] == pytest.approx(-0.06 + 0.045 - 0.025)
     plan = c.plan(food, PLATE)
     flick = plan.phases[2]
     assert flick.tip_pos_m[-1, 0] - flick.tip_pos_m[0, 0] > 0.015  # toward +x: away from the block
     # Mirrored: the open end is the robot's end: FLAIR's choice, flicked toward -x.
-    food2 = skills.FoodItem("tofu", (0.06, 0.0, 0.0), 0.0, (0.09, 0.03), 0.02, 5e-5, "wall", bite_sized=False)
+    food2 = skills.FoodItem("tofu", (0.06, 0.0, 0.0), 0.0, (0.09, 0.025), 0.02, 4.5e-5, "wall", bite_sized=False)
     c2 = skills.Cut.for_food(food2, PLATE)
     assert c2.point_xy[0] == pytest.approx(0.06 - 0.045 + 0.025)
     f2 = c2.plan(food2, PLATE).phases[2]
@@ -128,27 +128,27 @@ def _blade_span_along_line(plan: skills.SkillPlan, line: np.ndarray) -> tuple[fl
     cut = plan.phases[1]
     R = skills.geometry.matrix_from_quat(cut.tip_quat[-1])
     tip = cut.tip_pos_m[-1, :2]
-    back = tip - R[:2, 2] * skills.geometry.TINE_LENGTH_M  # tip frame +z runs out of the tips
+    back = tip - R[:2, 2] * skills.fork.BLADE_LENGTH_M  # tip frame +z runs out of the tips
     a, b = float(back @ line), float(tip @ line)
     return min(a, b), max(a, b)
 
 
 def _spans(lo: float, hi: float, p: float, half: float) -> bool:
     """The blade [lo, hi] reaches 5 mm past one end of the section [p - half, p + half] (the
-    tip's end) and ends at most 3 mm short of the other."""
-    return (hi >= p + half + 0.0049 and lo <= p - half + 0.0031) or (lo <= p - half - 0.0049 and hi >= p + half - 0.0031)
+    tip's end) and spans it to the other."""
+    return (hi >= p + half + 0.0049 and lo <= p - half + 1e-4) or (lo <= p - half - 0.0049 and hi >= p + half - 1e-4)
 
 
 def test_a_block_the_tines_span_is_cut_straight_across_with_the_tip_past_its_far_side():
-    food = skills.FoodItem("tofu", (0.0, 0.0, 0.0), 0.0, (0.06, 0.03), 0.02, 3.6e-5, bite_sized=False)
+    food = skills.FoodItem("tofu", (0.0, 0.0, 0.0), 0.0, (0.06, 0.025), 0.02, 3.0e-5, bite_sized=False)
     c = skills.Cut.for_food(food, PLATE)
     line = np.array([math.cos(c.line_angle_rad), math.sin(c.line_angle_rad)])
     assert abs(line @ food.major_axis) < 1e-9  # straight across
-    assert c.blade_reach_m == pytest.approx(0.015 + skills.pre_acquisition.CUT_TIP_OVERHANG_M)
+    assert c.blade_reach_m == pytest.approx(0.0125 + skills.pre_acquisition.CUT_TIP_OVERHANG_M)
     lo, hi = _blade_span_along_line(c.plan(food, PLATE), line)
     p = float(np.asarray(c.point_xy) @ line)
     assert hi - lo == pytest.approx(skills.pre_acquisition.CUT_BLADE_REACH_M, rel=1e-6)
-    assert _spans(lo, hi, p, 0.015)
+    assert _spans(lo, hi, p, 0.0125)
 
 
 def test_an_item_wider_than_the_blade_has_a_bite_sized_corner_cut_off():
@@ -244,7 +244,7 @@ def test_twirl_pickup_tilts_aside_of_a_near_rim_but_never_toward_the_robot():
     # from 2 mm over the plate), plus the outer tines' offset and 5 mm.
     rise = pick.tip_pos_m[:, 2] - pick.tip_pos_m[0, 2]
     out = (pick.tip_pos_m[:, :2] - pick.tip_pos_m[0, :2]) @ d
-    margin = 0.0075 + 0.0012 + 0.005
+    margin = skills.acquisition.TWIRL_RIM_MARGIN_M  # the outer tines' half span, their radius, 5 mm
     below = rise <= 0.018
     first_above = int(np.argmax(~below))
     # between the plan's last sample under the rim's height and its first one over it

@@ -8,7 +8,8 @@
     their tips, +x across the tine row, +y is the fork face normal.
     Inertials are the xacro's. FLAIR ships meshes only; the primitive collision geometry below is
     sized to the mesh extents (kinematics.md §5 table): base box = mesh AABB, pitch link box = mesh
-    AABB, roll link = neck capsule + four tines across a 19 mm fork head (roll mesh AABB y +-9.5 mm).
+    AABB, roll link = the roll hub here; its neck, head bar and tines come from skills/fork.py
+    (FLAIR's ~30 mm tines, the row narrowing from 19 to 12 mm; roll mesh AABB y +-9.5 mm).
     Collision bits: utensil geoms are contype 2 and collide with the arm (1) and environment (4).
   -->
   <compiler angle="radian" autolimits="true"/>
@@ -35,12 +36,8 @@
                     fullinertia="1.821e-05 1.062e-05 1.0557e-05 -4.1084e-09 -1.448e-07 -1.5136e-09"/>
           <joint name="utensil_roll" axis="1 0 0" limited="false"/>
           <geom name="utensil_roll_hub_col" type="cylinder" fromto="0 0 0 0.02 0 0" size="0.009"/>
-          <geom name="utensil_neck_col" type="capsule" fromto="0.02 0 0 0.062 0 0" size="0.004"/>
-          <geom name="utensil_head_col" type="box" pos="0.062 0 0" size="0.003 0.0095 0.0015"/>
-          <geom name="tine_0" type="capsule" fromto="0.062 -0.0075 0 0.0938 -0.0075 0" size="0.0012"/>
-          <geom name="tine_1" type="capsule" fromto="0.062 -0.0025 0 0.0938 -0.0025 0" size="0.0012"/>
-          <geom name="tine_2" type="capsule" fromto="0.062 0.0025 0 0.0938 0.0025 0" size="0.0012"/>
-          <geom name="tine_3" type="capsule" fromto="0.062 0.0075 0 0.0938 0.0075 0" size="0.0012"/>
+          <!-- The neck, the head bar and the four tines are added by robots/model.py from the one fork
+               geometry (skills/fork.py), which the MPM fork and the skills' clearance model read too. -->
           <site name="fork_tip" pos="0.095 0 0" quat="0.5 0.5 0.5 0.5" size="0.003" rgba="1 0 0 1"/>
         </body>
       </body>
