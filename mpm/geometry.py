@@ -70,6 +70,7 @@ class Box:
                    float(math.atan2(d[0], d[2])), r)
 
 
+@lru_cache(maxsize=1)
 def _default_fork_boxes() -> tuple[Box, ...]:
     bar = fork.head_bar()
     return tuple(Box.capsule(t) for t in fork.tines()) + (Box(bar.center_m, bar.half_m), Box.capsule(fork.neck()))
@@ -93,12 +94,13 @@ class ForkShape:
             cell, so the engine's side-aware transfers treat the row as one sheet).
         blade_outline: the sheet's outline in the tip frame's x-z plane, three stations from its
             back to its tip: (z, x_lo, x_hi) each, m, straight between them (the row narrows
-            toward the tips). None: the blade boxes' bounding rectangle.
+            toward the tips). None: the one fork's outline with the default boxes, else the
+            blade boxes' bounding rectangle.
     """
 
     boxes: tuple[Box, ...] = field(default_factory=_default_fork_boxes)
     n_blade: int = 5
-    blade_outline: tuple[tuple[float, float, float], ...] | None = field(default_factory=_default_blade_outline)
+    blade_outline: tuple[tuple[float, float, float], ...] | None = None
 
     def __post_init__(self):
         if self.blade_outline is not None:
@@ -116,6 +118,8 @@ class ForkShape:
         """The sheet's outline (3, 3): rows (z, x_lo, x_hi) from its back to its tip, m."""
         if self.blade_outline is not None:
             return np.array(self.blade_outline, dtype=float)
+        if self.boxes == _default_fork_boxes() and self.n_blade == 5:
+            return np.array(_default_blade_outline(), dtype=float)
         lo, hi = self.blade_bounds()
         return np.array([[lo[2], lo[0], hi[0]], [0.5 * (lo[2] + hi[2]), lo[0], hi[0]], [hi[2], lo[0], hi[0]]])
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import skills
-from mpm.geometry import ForkShape, PlateShape, rotation_log
+from mpm.geometry import Box, ForkShape, PlateShape, rotation_log
 
 
 def test_fork_matches_flairs_utensil_extents():
@@ -20,6 +20,10 @@ def test_fork_matches_flairs_utensil_extents():
     assert hi[0] - lo[0] == pytest.approx(0.019, abs=3e-4) and lo[2] == pytest.approx(-0.036)
     over = f.over_blade(np.array([[0.009, 0, -0.031], [0.009, 0, -0.002], [0.0055, 0, -0.002]]))
     assert over.tolist() == [True, False, True]  # the sheet narrows toward the tips
+    # a fork of one's own boxes, with no outline given: the blade boxes' bounding rectangle
+    own = ForkShape(boxes=(Box((0.0, 0.0, -0.02), (0.009, 0.001, 0.02)),), n_blade=1)
+    assert own.blade_stations()[:, 1:].tolist() == [[-0.009, 0.009]] * 3
+    assert own.over_blade(np.array([[0.0085, 0, -0.002]])).tolist() == [True]
 
 
 def test_plate_is_a_dish_with_a_rim():
