@@ -11,7 +11,7 @@ their velocity limit (the profile velocity). Joint position limits, when given, 
 both modes (the servos apply their own only in single-turn position mode): a setpoint beyond one is
 held at it, and in velocity mode a servo at a limit is not driven further out. A worker thread owns the serial port (the SDK's port is not shared between
 threads): every ``period_s`` it writes the newest setpoint and sync-reads present current,
-velocity and position, and the hardware error status. A servo's "heartbeat" is its last read that
+velocity and position (and the hardware error status when a servo raises its Alert bit). A servo's "heartbeat" is its last read that
 succeeded: one that stops answering (a serial timeout, a pulled cable) ages like an ODrive whose
 heartbeats stopped, and the stop monitor ends the stream on it; a status packet whose CRC fails
 is a sticky protocol error (``error``); a hardware error bit is an axis error (a utensil fault). The Estop turns both servos' torque off (and zeroes their goal velocity
@@ -195,18 +195,18 @@ class DynamixelUtensil:
             self._write.addParam(i, list(dx.le(int(round(v / dx.VELOCITY_UNIT_RAD_S)), 4)))
         self._write.txPacket()
 
-    def _sync_read(self, address: int, length: int) -> tuple[int, dict[int, bytes]]:
+    def _sync_read(self, address: int, length: int) -> tuple[int, dict[int, tuple[int, bytes]]]:
         """One sync read of ``length`` bytes at ``address`` from both servos: the SDK's result code
-        and each servo's bytes. A status packet that is not this read's answer (another length: the
-        late answer to an earlier read that timed out) is skipped, not taken for this one's, which
-        the SDK's ``GroupSyncRead`` would do (a state read short of its bytes, or a hardware-error
-        read given the first byte of a current)."""
+        and each servo's (status packet error byte, bytes). A status packet that is not this read's
+        answer (another length: the late answer to an earlier read that timed out) is skipped, not
+        taken for this one's, which the SDK's ``GroupSyncRead`` would do (a state read short of its
+        bytes, or a hardware-error read given the first byte of a current)."""
         sdk = self.sdk
         result = self.ph.syncReadTx(self.port, address, length, list(self.ids), len(self.ids), False)
         if result != sdk.COMM_SUCCESS:
             return result, {}
         want = set(self.ids)
-        got: dict[int, bytes] = {}
+        got: dict[int, tuple[int, bytes]] = {}
         while want:
             pkt, result = self.ph.rxPacket(self.port, False)
             if result != sdk.COMM_SUCCESS:
@@ -216,21 +216,27 @@ class DynamixelUtensil:
                 self.stale_replies += 1
                 continue
             want.discard(pkt[sdk.PKT_ID])
-            got[pkt[sdk.PKT_ID]] = bytes(pkt[sdk.PKT_PARAMETER0 + 1:sdk.PKT_PARAMETER0 + 1 + length])
+            got[pkt[sdk.PKT_ID]] = (int(pkt[sdk.PKT_ERROR]), bytes(pkt[sdk.PKT_PARAMETER0 + 1:sdk.PKT_PARAMETER0 + 1 + length]))
         return result, got
 
     def _poll(self) -> None:
-        """One sync read of both servos' state, one of their hardware error status; a read that
-        fails leaves both servos' last good state to age (a sync read counts whole)."""
+        """One sync read of both servos' state, and of their hardware error status when a status
+        packet raises its Alert bit (Protocol 2.0 sets it while a hardware error is latched: a
+        servo whose Alert is clear has none). A read that fails leaves both servos' last good state
+        to age (a sync read counts whole)."""
         result, state = self._sync_read(*dx.PRESENT_BLOCK)
         if result != self.sdk.COMM_SUCCESS:
             self._failed(result)
             return
         now = self.clock.now()
-        hw_result, hw = self._sync_read(dx.ADDR_HARDWARE_ERROR, 1)
-        hw_ok = hw_result == self.sdk.COMM_SUCCESS
-        if not hw_ok:
-            self._failed(hw_result)
+        hw_ok, hw = True, {i: 0 for i in self.ids}
+        if any(err & dx.STATUS_ALERT for err, _ in state.values()):
+            hw_result, hw_read = self._sync_read(dx.ADDR_HARDWARE_ERROR, 1)
+            hw_ok = hw_result == self.sdk.COMM_SUCCESS
+            if hw_ok:
+                hw = {i: data[0] for i, (_, data) in hw_read.items()}
+            else:
+                self._failed(hw_result)
         start = dx.PRESENT_BLOCK[0]
 
         def field(data: bytes, addr: int, size: int) -> int:
@@ -238,12 +244,12 @@ class DynamixelUtensil:
 
         with self._lock:
             for k, i in enumerate(self.ids):
-                data = state[i]
+                data = state[i][1]
                 self._current[k] = field(data, dx.ADDR_PRESENT_CURRENT, 2) * dx.CURRENT_UNIT_A
                 self._vel[k] = field(data, dx.ADDR_PRESENT_VELOCITY, 4) * dx.VELOCITY_UNIT_RAD_S
                 self._pos[k] = field(data, dx.ADDR_PRESENT_POSITION, 4) * dx.PULSE_TO_RAD
-                if hw_ok:  # a servo is fresh only with both its state and its error status read
-                    self._hw[k] = hw[i][0]
+                if hw_ok:  # a servo is fresh only with both its state and its error status known
+                    self._hw[k] = hw[i]
                     self._ok_t[k] = now
 
     def _failed(self, result: int) -> None:

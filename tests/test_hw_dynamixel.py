@@ -110,21 +110,43 @@ def test_a_corrupt_status_packet_is_a_sticky_protocol_error(utensil):
 def test_a_late_answer_to_an_earlier_read_is_not_taken_for_this_ones(before):
     """Under load a servo's answer to a read that timed out can arrive just before the next read's:
     a one-byte hardware-error answer before the state read's, or a state answer (its current's low
-    byte 0x33) before the hardware-error read's. Each is skipped: the state is this read's, and no
-    false hardware error is raised."""
+    byte 0x33) before the hardware-error read's (made when servo 0 raises its Alert bit for an
+    overload). Each is skipped: the state is this read's, the hardware error the servo's own."""
     servos = servo_pair((0.1, -0.2))
     u = DynamixelUtensil(fake_port_handler(servos), MonotonicClock(), worker=False)
     try:
         u.arm(np.array([0.1, -0.2]))
         servos[0].pos_rad = 0.5
         stale_state = dx.le(0x33, 2) + bytes(8)
-        late = ({dx.PRESENT_BLOCK[0]: dx.encode_status(servos[0].id, 0, b"\x00")} if before == "state"
-                else {dx.ADDR_HARDWARE_ERROR: dx.encode_status(servos[0].id, 0, stale_state)})
-        u.port.ser.late.update(late)
+        if before == "state":
+            u.port.ser.late[dx.PRESENT_BLOCK[0]] = dx.encode_status(servos[0].id, 0, b"\x00")
+        else:
+            servos[0].inject_fault()
+            u.port.ser.late[dx.ADDR_HARDWARE_ERROR] = dx.encode_status(servos[0].id, 0, stale_state)
         u.step()
         s = u.status()
-        assert u.stale_replies == 1 and u.error is None and s.axis_error == (0, 0)
+        assert u.stale_replies == 1 and u.error is None
+        assert s.axis_error == ((dx.HW_OVERLOAD if before == "hardware_error" else 0), 0)
         assert s.pos_rad[0] == pytest.approx(0.5, abs=1e-3) and max(s.hb_age_s) < 0.05
+    finally:
+        u.close()
+
+
+def test_the_hardware_error_status_is_read_only_when_a_servo_raises_its_alert():
+    """Protocol 2.0's Alert bit: with none raised a cycle is one sync read (the state); an overload
+    raises it, and the next cycle reads the hardware error status too."""
+    servos = servo_pair((0.1, -0.2))
+    u = DynamixelUtensil(fake_port_handler(servos), MonotonicClock(), worker=False)
+    try:
+        u.arm(np.array([0.1, -0.2]))
+        before = [sv.reads for sv in servos]
+        u.step()
+        assert [sv.reads - b for sv, b in zip(servos, before, strict=True)] == [1, 1] and u.status().axis_error == (0, 0)
+        servos[1].inject_fault()
+        before = [sv.reads for sv in servos]
+        u.step()
+        assert [sv.reads - b for sv, b in zip(servos, before, strict=True)] == [2, 2]
+        assert u.status().axis_error == (0, dx.HW_OVERLOAD)
     finally:
         u.close()
 
