@@ -231,9 +231,20 @@ class HilWorld:
             if b is not None:
                 b.shutdown()
 
+    def drain_monitor(self) -> int:
+        """Discard what the passive monitor node has received so far (the setup's frames: the
+        device process's heartbeats and the tare), so that its receive buffer holds the stream's;
+        the number of frames discarded."""
+        n = 0
+        if self.monitor_bus is not None:
+            while self.monitor_bus.recv(0.0) is not None:
+                n += 1
+        return n
+
     def stop_latency_ms(self, limit_n: float) -> float | None:
-        """From the first over-``limit_n`` F/T reading on the bus to the next STOP frame, ms (None
-        when there is no such pair or no monitor node). Drains the passive monitor node."""
+        """From the first over-``limit_n`` F/T reading on the bus to the next STOP frame, ms, both
+        by their senders' time stamps (None when there is no such pair or no monitor node).
+        Drains the passive monitor node."""
         if self.monitor_bus is None:
             return None
         if isinstance(self.ft, NetFtClient):
@@ -243,6 +254,10 @@ class HilWorld:
         while m is not None:
             frames.append(m)
             m = self.monitor_bus.recv(0.0)
+        # In the order they were sent (the senders' time stamps, one clock): the device process's
+        # reply and the bridge's STOP reach this node by separate sends, and on a loaded machine
+        # the STOP can be received first.
+        frames.sort(key=lambda f: f.timestamp)
         r1 = None
         t_over = None
         for f in frames:
@@ -363,6 +378,7 @@ def run_once(robot, plan, trajectory, *, fault: str | None = None, fault_at_s: f
                             world.session, recorder, flight_dir, on_cycle)
         # armed and tared last: streaming starts at once, before the utensil's watchdogs run out
         world.start()
+        world.drain_monitor()
         res = streamer.run()
         # Stop receiving before counting: the log and the dispatcher then agree on every frame.
         world.endpoint.close()

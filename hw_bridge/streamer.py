@@ -213,6 +213,13 @@ class Streamer:
         res = StreamResult(rate_hz=cfg.rate_hz)
         late, busy, stages = [], [], []
         perf = time.perf_counter
+        # The stream starts on a fresh F/T reading: the tare's last one may be a stall of the
+        # machine old by now, and the first cycle would stop on it (FT_STALE) before it has sent
+        # anything. No reply within the staleness limit: the first cycle judges what there is.
+        # The utensil is held where the stream starts meanwhile (its drives' setpoint watchdog).
+        self.ut.set_position(self.ex.last.q[self.n_arm:], np.zeros(len(self.ex.last.q) - self.n_arm))
+        self.ft.request()
+        self.ft.wait(self.monitor.config.ft_stale_s)
         t0 = clock.now() + T
         next_hb = t0
         t_done = None

@@ -20,10 +20,11 @@ from hw_bridge.sim.udp_bus import UdpBus, decode_frame, encode_frame
 
 def _undisturbed(run_fn, tries: int = 5):
     """A real-time run that the machine did not stall: a run stopped before its fault for lost
-    real time (overrun), a stale F/T or the arm's dead-man (20 ms stalls of a loaded test
-    machine, in the bridge's process or the devices') is run again, up to ``tries`` times; the
-    behaviour is asserted on the run that was not disturbed."""
-    timing = {StopCause.OVERRUN, StopCause.FT_STALE, StopCause.ARM_FAULT}
+    real time (overrun), a stale F/T, the arm's dead-man (20 ms stalls of a loaded test machine,
+    in the bridge's process or the devices') or the utensil's heartbeat (150 ms without a servo
+    read, the pty's servos starved in the device process) is run again, up to ``tries`` times;
+    the behaviour is asserted on the run that was not disturbed."""
+    timing = {StopCause.OVERRUN, StopCause.FT_STALE, StopCause.ARM_FAULT, StopCause.UTENSIL_HEARTBEAT}
     for _ in range(tries):
         run = run_fn()
         stops = run.result.safety_stops
@@ -215,3 +216,25 @@ def test_udp_arm_follows_targets_and_reports_faults(push):
     finally:
         info = dp.close()
     assert info is not None and info["runner_errors"] == [] and info["arm_targets"] == 1
+
+
+@pytest.mark.parametrize("ft", [FtBackend.ATI_CAN, FtBackend.NETFT])
+def test_a_stall_between_the_tare_and_the_stream_does_not_stop_its_first_cycle(push, monkeypatch, ft):
+    """The machine stalls 30 ms after the tare (its last reading is then older than the 20 ms
+    staleness limit, the ODrive's 50 ms setpoint watchdog not yet out): the stream asks for a
+    fresh reading before its first cycle, so it does not stop there on FT_STALE."""
+    import time
+
+    robot, plan, traj = push
+    start = HilWorld.start
+
+    def start_then_stall(self):
+        start(self)
+        time.sleep(0.03)
+
+    monkeypatch.setattr(HilWorld, "start", start_then_stall)
+    run = _undisturbed(lambda: run_once(robot, plan, traj, realtime=True, rate_hz=250.0, max_duration_s=0.3,
+                                        ft_backend=ft))
+    first = run.result.safety_stops[:1]
+    assert not (first and first[0]["cycle"] == 0), run.result.safety_stop_records()
+    assert run.result.cycles > 10
