@@ -231,15 +231,21 @@ class HilWorld:
             if b is not None:
                 b.shutdown()
 
+    def _monitor_frames(self) -> list[can.Message]:
+        """Everything the passive monitor node has received so far, in receive order (drained)."""
+        frames: list[can.Message] = []
+        if self.monitor_bus is not None:
+            m = self.monitor_bus.recv(0.0)
+            while m is not None:
+                frames.append(m)
+                m = self.monitor_bus.recv(0.0)
+        return frames
+
     def drain_monitor(self) -> int:
         """Discard what the passive monitor node has received so far (the setup's frames: the
         device process's heartbeats and the tare), so that its receive buffer holds the stream's;
         the number of frames discarded."""
-        n = 0
-        if self.monitor_bus is not None:
-            while self.monitor_bus.recv(0.0) is not None:
-                n += 1
-        return n
+        return len(self._monitor_frames())
 
     def stop_latency_ms(self, limit_n: float) -> float | None:
         """From the first over-``limit_n`` F/T reading on the bus to the next STOP frame, ms, both
@@ -249,11 +255,7 @@ class HilWorld:
             return None
         if isinstance(self.ft, NetFtClient):
             return self._netft_stop_latency_ms(limit_n)
-        frames = []
-        m = self.monitor_bus.recv(0.0)
-        while m is not None:
-            frames.append(m)
-            m = self.monitor_bus.recv(0.0)
+        frames = self._monitor_frames()
         # In the order they were sent (the senders' time stamps, one clock): the device process's
         # reply and the bridge's STOP reach this node by separate sends, and on a loaded machine
         # the STOP can be received first.
@@ -278,11 +280,9 @@ class HilWorld:
         STOP frame on the CAN bus, ms; both on the system clock."""
         assert self.monitor_bus is not None and isinstance(self.ft, NetFtClient)
         t_over = next((t for t, f in list(self.ft.history) if f > limit_n), None)
-        m = self.monitor_bus.recv(0.0)
-        while m is not None:
+        for m in self._monitor_frames():
             if m.arbitration_id == STOP_ID and t_over is not None and m.timestamp >= t_over:
                 return (m.timestamp - t_over) * 1e3
-            m = self.monitor_bus.recv(0.0)
         return None
 
 
