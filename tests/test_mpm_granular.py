@@ -131,8 +131,9 @@ def test_a_pushed_rice_mound_stays_behind_a_high_rim_and_spills_over_a_low_one()
     """The paper's second failure (its Fig. 5c): granular food pushed against the wall of the
     plate spills over it. An 18 mm mound pushed toward a 20 mm rim heaps against it and stays
     inside (a percent or two of the grains end within the wall's 4 mm grid cell); toward a 4 mm
-    rim a sixth of it goes onto the rim and over."""
+    rim some of it goes onto the rim and over: 6 % with the robot's fork, whose row narrows to
+    12 mm at the tips that push (15 % with the earlier 19 mm wide boxes)."""
     kept = _push_rice_toward_the_rim(0.02)
     spilled = _push_rice_toward_the_rim(0.004)
     assert kept < 0.03, kept
-    assert spilled > 0.08, spilled
+    assert spilled > max(0.05, 2 * kept), (spilled, kept)
