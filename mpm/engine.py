@@ -513,30 +513,46 @@ class Engine:
         m_q = mass * q_scale
         s = self.side[p]
         cracked = self.crack_side[p] != 0
-        tip = ti.Vector([0.0, 0.0, 0.0])
-        Rm = ti.Matrix.identity(ti.f32, 3)
-        if s != 0:
-            tip = self._fork_tip(b, row)
-            Rm = self._fork_rot(b, row)
-        for off in ti.static(ti.grouped(ti.ndrange(3, 3, 3))):
-            dpos = (off - fx) * dx
-            weight = w[off[0]][0] * w[off[1]][1] * w[off[2]][2]
-            mom = weight * (mv_q + aff_q @ dpos)
-            q = ti.cast(ti.Vector([mom[0], mom[1], mom[2], weight * m_q]), ti.i64)
-            I = base + off
-            skip = 0
-            if s != 0:  # a tagged particle writes nothing to nodes across the blade
-                skip = self._other_side(origin + I * dx, tip, Rm, s)
-            spill = 0
-            if cracked and skip == 0:  # across the crack it was cut along: the other field
-                spill = self._across_crack(p, b, origin + I * dx)
-            if spill == 1:
-                self.grid_p2[b, I[0], I[1], I[2]] += q
-            elif skip == 0:
+        if s == 0 and not cracked:
+            # The common case, unrolled: the blade and crack checks below are inlined once, in
+            # a loop, because 27 inlined copies of them made the kernel take minutes to compile.
+            for off in ti.static(ti.grouped(ti.ndrange(3, 3, 3))):
+                dpos = (off - fx) * dx
+                weight = w[off[0]][0] * w[off[1]][1] * w[off[2]][2]
+                mom = weight * (mv_q + aff_q @ dpos)
+                q = ti.cast(ti.Vector([mom[0], mom[1], mom[2], weight * m_q]), ti.i64)
+                I = base + off
                 if ti.static(atomic):
                     self.grid_p[lane, I[0], I[1], I[2]] += q
                 else:
                     self.grid_p[lane, I[0], I[1], I[2]] = self.grid_p[lane, I[0], I[1], I[2]] + q
+        else:
+            wm = ti.Matrix.rows(w)  # w[o][axis] as a matrix: indexed by the loop's offsets
+            tip = ti.Vector([0.0, 0.0, 0.0])
+            Rm = ti.Matrix.identity(ti.f32, 3)
+            if s != 0:
+                tip = self._fork_tip(b, row)
+                Rm = self._fork_rot(b, row)
+            for o0, o1, o2 in ti.ndrange(3, 3, 3):
+                off = ti.Vector([o0, o1, o2])
+                dpos = (off - fx) * dx
+                weight = wm[o0, 0] * wm[o1, 1] * wm[o2, 2]
+                mom = weight * (mv_q + aff_q @ dpos)
+                q = ti.cast(ti.Vector([mom[0], mom[1], mom[2], weight * m_q]), ti.i64)
+                I = base + off
+                skip = 0
+                if s != 0:  # a tagged particle writes nothing to nodes across the blade
+                    skip = self._other_side(origin + I * dx, tip, Rm, s)
+                spill = 0
+                if cracked and skip == 0:  # across the crack it was cut along: the other field
+                    spill = self._across_crack(p, b, origin + I * dx)
+                if spill == 1:
+                    self.grid_p2[b, I[0], I[1], I[2]] += q
+                elif skip == 0:
+                    if ti.static(atomic):
+                        self.grid_p[lane, I[0], I[1], I[2]] += q
+                    else:
+                        self.grid_p[lane, I[0], I[1], I[2]] = self.grid_p[lane, I[0], I[1], I[2]] + q
         for c in ti.static(ti.grouped(ti.ndrange(2, 2, 2))):  # the 3^3 stencil spans <= 2 blocks per axis
             Ib = (base + 2 * c) // BLOCK
             self.active[b, Ib[0], Ib[1], Ib[2]] = 1
@@ -572,10 +588,18 @@ class Engine:
                 vcm = (m1 * v.dot(n) + m2 * v2.dot(n)) / (m1 + m2)
                 v += (vcm - v.dot(n)) * n
                 v2 += (vcm - v2.dot(n)) * n
-        if g[3] > 0:
-            v = self._node_bc(b, v, m1, xg, i, j, k, nx, ny, nz, q_scale, row, skin)
-        if g2[3] > 0:
-            v2 = self._node_bc(b, v2, m2, xg, i, j, k, nx, ny, nz, q_scale, row, skin)
+        # one inlined copy of the contacts serves both fields (a loop, not two calls: the
+        # kernel's compile time grows faster than its length)
+        for f in range(2):
+            vf, mf, has = v, m1, g[3] > 0
+            if f == 1:
+                vf, mf, has = v2, m2, g2[3] > 0
+            if has:
+                vf = self._node_bc(b, vf, mf, xg, i, j, k, nx, ny, nz, q_scale, row, skin)
+                if f == 0:
+                    v = vf
+                else:
+                    v2 = vf
         self.grid_v[b, i, j, k] = v
         self.grid_v2[b, i, j, k] = v2
 
@@ -807,24 +831,35 @@ class Engine:
                 # for nodes across the blade: the particle's own velocity against the blade
                 v_proj = _coulomb(self.v[p], vel + om.cross(self.x[p] - tip), n_w, self.fork_state[row, b, FS_MU], 0.0)
             across = 0.0  # weight of the nodes across the blade
-            for off in ti.static(ti.grouped(ti.ndrange(3, 3, 3))):
-                dpos = (off - fx) * dx
-                weight = w[off[0]][0] * w[off[1]][1] * w[off[2]][2]
-                I = base + off
-                gv = self.grid_v[b, I[0], I[1], I[2]]
-                other = 0
-                if s != 0:
-                    other = self._other_side(origin + I * dx, tip, Rm, s)
-                if other == 1:
-                    new_v += weight * v_proj
-                    across += weight
-                elif cracked and self._across_crack(p, b, origin + I * dx) == 1:
-                    gv2 = self.grid_v2[b, I[0], I[1], I[2]]  # across a crack: its own side's field
-                    new_v += weight * gv2
-                    new_C += weight * gv2.outer_product(dpos)
-                else:
+            if s == 0 and not cracked:  # the common case, unrolled (see the scatter)
+                for off in ti.static(ti.grouped(ti.ndrange(3, 3, 3))):
+                    dpos = (off - fx) * dx
+                    weight = w[off[0]][0] * w[off[1]][1] * w[off[2]][2]
+                    I = base + off
+                    gv = self.grid_v[b, I[0], I[1], I[2]]
                     new_v += weight * gv
                     new_C += weight * gv.outer_product(dpos)
+            else:
+                wm = ti.Matrix.rows(w)
+                for o0, o1, o2 in ti.ndrange(3, 3, 3):
+                    off = ti.Vector([o0, o1, o2])
+                    dpos = (off - fx) * dx
+                    weight = wm[o0, 0] * wm[o1, 1] * wm[o2, 2]
+                    I = base + off
+                    other = 0
+                    if s != 0:
+                        other = self._other_side(origin + I * dx, tip, Rm, s)
+                    if other == 1:
+                        new_v += weight * v_proj
+                        across += weight
+                    elif cracked and self._across_crack(p, b, origin + I * dx) == 1:
+                        gv2 = self.grid_v2[b, I[0], I[1], I[2]]  # across a crack: its own side's field
+                        new_v += weight * gv2
+                        new_C += weight * gv2.outer_product(dpos)
+                    else:
+                        gv = self.grid_v[b, I[0], I[1], I[2]]
+                        new_v += weight * gv
+                        new_C += weight * gv.outer_product(dpos)
             new_C *= 4.0 * inv_dx * inv_dx
             if self.world[W_PLANE_STRAIN] > 0:
                 # the slab's faces see empty nodes along y: no shear across them either
