@@ -14,6 +14,7 @@ import time
 import traceback
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 from .pipeline import LoopConfig
 
@@ -45,13 +46,24 @@ class PlateOutcome:
     seconds: float
 
 
-def run_plate_task(spec, config: LoopConfig, threads: int | None = None) -> PlateOutcome:
+@dataclass(frozen=True)
+class PlateRecording:
+    """Record every plate: ``<folder>/<plate>.rrd`` at ``rate_hz`` (see :mod:`.recording`); on a
+    Ray cluster the folder is on the machine that runs the plate."""
+
+    folder: str
+    rate_hz: float
+
+
+def run_plate_task(spec, config: LoopConfig, threads: int | None = None,
+                   record: PlateRecording | None = None) -> PlateOutcome:
     """Run one plate (an ``evaluate.PlateSpec``) through the REPeat loop; never raises for the
     plate's own failure (KeyboardInterrupt and SystemExit still end the run).
 
     Args:
         threads: the simulation's CPU threads in this process (MPM_CPU_THREADS, and torch's),
             or None to leave them as they are; set before the first scene of the process.
+        record: write the plate's Rerun recording, or None.
     """
     from .evaluate import item_rows
     from .pipeline import run_plate
@@ -63,7 +75,20 @@ def run_plate_task(spec, config: LoopConfig, threads: int | None = None) -> Plat
         torch.set_num_threads(int(threads))
     t0 = time.perf_counter()
     try:
-        res = run_plate(spec.observation(), config)
+        recorder = None
+        if record is not None:
+            from .pipeline import chosen_plans
+            from .recording import Recorder, RecordOptions
+            from .report import summary_text
+
+            recorder = Recorder(RecordOptions(Path(record.folder) / f"{spec.name}.rrd", record.rate_hz))
+        try:
+            res = run_plate(spec.observation(), config, recorder=recorder)
+            if recorder is not None:
+                recorder.plan(summary_text(res).splitlines(), chosen_plans(res))
+        finally:
+            if recorder is not None:
+                recorder.close()
         rows = tuple(dict(r, level=spec.level, seed=spec.seed) for r in item_rows(spec.name, res))
         return PlateOutcome(spec.name, spec.level, spec.seed, rows, None, time.perf_counter() - t0)
     except Exception as e:  # a failed plate is recorded, the others go on
@@ -73,14 +98,15 @@ def run_plate_task(spec, config: LoopConfig, threads: int | None = None) -> Plat
                             time.perf_counter() - t0)
 
 
-def run_local(specs: Sequence, config: LoopConfig, threads: int | None = None) -> Iterator[PlateOutcome]:
+def run_local(specs: Sequence, config: LoopConfig, threads: int | None = None,
+              record: PlateRecording | None = None) -> Iterator[PlateOutcome]:
     """The plates one after another in this process, in order."""
     for spec in specs:
-        yield run_plate_task(spec, config, threads)
+        yield run_plate_task(spec, config, threads, record)
 
 
 def run_ray(specs: Sequence, config: LoopConfig, threads: int | None = None, address: str | None = None,
-            num_cpus: int | None = None, task=None) -> Iterator[PlateOutcome]:
+            num_cpus: int | None = None, task=None, record: PlateRecording | None = None) -> Iterator[PlateOutcome]:
     """The plates as Ray tasks, yielded as they finish.
 
     Args:
@@ -88,7 +114,8 @@ def run_ray(specs: Sequence, config: LoopConfig, threads: int | None = None, add
         address: a running cluster ("auto", or "HOST:PORT"); None starts a local Ray on this
             machine (``num_cpus`` CPUs, no dashboard), shut down when the iterator ends.
         task: the function each plate runs, ``task(spec, config, threads) -> PlateOutcome``
-            (default :func:`run_plate_task`).
+            (default :func:`run_plate_task`; with ``record``, ``task(spec, config, threads, record)``).
+        record: record every plate (see :class:`PlateRecording`).
     Raises:
         ExecutorUnavailable: Ray is not installed, or the cluster cannot be reached.
     """
@@ -110,7 +137,8 @@ def run_ray(specs: Sequence, config: LoopConfig, threads: int | None = None, add
         started = True
     remote = ray.remote(num_cpus=per_task, max_retries=RAY_MAX_RETRIES, retry_exceptions=False)(task or run_plate_task)
     cfg = ray.put(config)
-    pending = {remote.remote(spec, cfg, per_task): spec for spec in specs}
+    extra = (record,) if record is not None else ()
+    pending = {remote.remote(spec, cfg, per_task, *extra): spec for spec in specs}
     try:
         while pending:
             done, _ = ray.wait(list(pending), num_returns=1)

@@ -13,6 +13,7 @@ import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -23,6 +24,9 @@ from skills import UNKNOWN_FOOD, FoodItem, Plate, SkillKind, SkillPlan
 from .decision import ACQUISITION_ACTIONS, PRE_ACQUISITION_ACTIONS, Candidate, Decision, decide
 from .quality import Quality
 from .simulate import SimItem, SimOutcome, simulate_candidates
+
+if TYPE_CHECKING:
+    from .recording import Recorder
 
 PLAN_SCHEMA_VERSION = 1
 #: A re-segmented outcome instance belongs to the target item when it is of the target's food
@@ -153,6 +157,17 @@ def plan_key(skill: str, after: str | None) -> str:
     return skill if after is None else f"{skill}@after:{after}"
 
 
+def chosen_plans(result: PlateResult) -> dict[str, SkillPlan]:
+    """Every chosen step's plan, keyed ``item<k>/<skill>`` (k: the item's id), in plan order."""
+    out: dict[str, SkillPlan] = {}
+    for res in result.items:
+        for step in res.decision.steps:
+            plan = res.plans.get(plan_key(step.skill, _after(res.decision, step)))
+            if plan is not None:
+                out[f"item{res.item.item_id}/{step.skill}"] = plan
+    return out
+
+
 def neighbours_of(items: Sequence[FoodItem], index: int) -> tuple[FoodItem, ...]:
     """Every item of the plate but ``items[index]``."""
     return tuple(it for k, it in enumerate(items) if k != index)
@@ -174,7 +189,7 @@ class _Timer:
 
 
 def run_plate(observation, config: LoopConfig, plate: Plate | None = None,
-              progress: Callable[[str], None] | None = None) -> PlateResult:
+              progress: Callable[[str], None] | None = None, recorder: Recorder | None = None) -> PlateResult:
     """The REPeat loop over every item of an observed plate.
 
     Args:
@@ -182,6 +197,9 @@ def run_plate(observation, config: LoopConfig, plate: Plate | None = None,
         config: :class:`LoopConfig`.
         plate: the plate's size (radius, rim); default: the robot config's plate.
         progress: called with a short message at each stage (the CLI shows them).
+        recorder: a :class:`repeat_feeding.recording.Recorder`: the observation, segmentation,
+            items and every simulated candidate go into its recording (the caller logs the
+            chosen plan and closes it).
     Returns:
         :class:`PlateResult`; an observation with no food gives no items (not an error).
     """
@@ -197,6 +215,8 @@ def run_plate(observation, config: LoopConfig, plate: Plate | None = None,
 
     t = time.perf_counter()
     say("segmenting the plate")
+    if recorder is not None:
+        recorder.observation(observation)
     instances = perception.segment(observation)
     timer.add("segment", time.perf_counter() - t)
     if not instances:
@@ -206,6 +226,8 @@ def run_plate(observation, config: LoopConfig, plate: Plate | None = None,
     t = time.perf_counter()
     content = real2sim(observation, instances, plate=plate, make_particles=False)
     items = list(content.food_items)
+    if recorder is not None:
+        recorder.segmentation(instances, items, observation.depth.shape)
     crops = np.stack([crop_item(observation.rgb, inst.mask) for inst in instances])
     timer.add("real2sim_items", time.perf_counter() - t)
     # A food outside the ten classes has no skills' parameters, no success model and no
@@ -251,7 +273,8 @@ def run_plate(observation, config: LoopConfig, plate: Plate | None = None,
                 full_content = real2sim(observation, instances, plate=plate, dx_m=q.dx_m,
                                         particles_per_cell=q.particles_per_cell, seed=config.seed)
                 timer.add("real2sim_particles", time.perf_counter() - t0)
-            return _simulate_item(observation, full_content, _i, actions, plate, config, predictor, _res, timer, say)
+            return _simulate_item(observation, full_content, _i, actions, plate, config, predictor, _res, timer, say,
+                                  recorder)
 
         res.decision = decide(direct[i], simulate, validate_skill, config.threshold, config.candidates)
         results.append(res)
@@ -359,7 +382,7 @@ def reobserve(observation, food_class: str, near_xy: np.ndarray, plate: Plate, p
 
 
 def _simulate_item(observation, content, index: int, actions, plate: Plate, config: LoopConfig, predictor,
-                   res: ItemResult, timer: _Timer, say) -> list[Candidate]:
+                   res: ItemResult, timer: _Timer, say, recorder: Recorder | None = None) -> list[Candidate]:
     import perception
     from perception.classifiers import BITE_MIN_M3
     from perception.outcome import instance_volumes, outcome_instances
@@ -373,7 +396,9 @@ def _simulate_item(observation, content, index: int, actions, plate: Plate, conf
     camera = sim2real_camera(observation)
     say(f"item {index} ({item.food_class}): simulating {len(plans)} candidates")
     t0 = time.perf_counter()
-    outcomes = simulate_candidates(sim_items, plate, plans, camera, config.quality, config.mpm_arch, config.seed)
+    observer = recorder.candidates_of(index) if recorder is not None else None
+    outcomes = simulate_candidates(sim_items, plate, plans, camera, config.quality, config.mpm_arch, config.seed,
+                                   observer)
     timer.add("simulate", time.perf_counter() - t0)
     cands = []
     t0 = time.perf_counter()
@@ -406,4 +431,6 @@ def _simulate_item(observation, content, index: int, actions, plate: Plate, conf
         res.outcome_items[o.action] = seen.item
         cands.append(Candidate(o.action, seen.success, o.sim_time_s))
     timer.add("sim2real_repredict", time.perf_counter() - t0)
+    if recorder is not None:
+        recorder.outcomes(index, res.outcomes, tuple(cands), ACQUISITION_ACTIONS)
     return cands

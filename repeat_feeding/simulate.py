@@ -14,6 +14,7 @@ import dataclasses
 import math
 import time
 from dataclasses import dataclass, replace
+from typing import Protocol
 
 import numpy as np
 
@@ -73,6 +74,19 @@ class SimOutcome:
     error: str | None = None
     particle_spacing_m: float | None = None
     item_map: np.ndarray | None = None
+
+
+class SimObserver(Protocol):
+    """Sees the candidates while they are simulated (e.g. a
+    :class:`repeat_feeding.recording.CandidateRecorder`). Scene time = each window plan's time
+    until a stop re-bases it, s; positions in the plate frame, m."""
+
+    def wants_frame(self, t_s: float) -> bool: ...
+
+    def frame(self, t_s: float, action: str, positions_m: np.ndarray, colors: np.ndarray,
+              pose: mpm.sensor.ForkPose | None) -> None: ...
+
+    def done(self, action: str, wrench: mpm.Wrench, phase_names: tuple[str, ...]) -> None: ...
 
 
 def contact_window(plan: SkillPlan) -> tuple[float, float]:
@@ -252,7 +266,8 @@ def _at_a_cut_edge(scene, x: np.ndarray, plate: Plate, quality: Quality | str) -
 
 
 def simulate_candidates(items: list[SimItem], plate: Plate, plans: dict[str, SkillPlan], camera: mpm.Camera,
-                        quality: Quality | str = Quality.FAST, arch: str = "auto", seed: int = 0) -> list[SimOutcome]:
+                        quality: Quality | str = Quality.FAST, arch: str = "auto", seed: int = 0,
+                        observer: SimObserver | None = None) -> list[SimOutcome]:
     """Run the candidate plans from the same start state, batched, and render each outcome once.
 
     All candidates run as copies of one scene holding the items any of them can disturb (see
@@ -260,6 +275,8 @@ def simulate_candidates(items: list[SimItem], plate: Plate, plans: dict[str, Ski
     over, so a short cut costs no more next to a long push than alone. Returns one SimOutcome
     per plan, in the order of ``plans``, with every item's particles (bystanders where they
     were). A diverged simulation drops the candidates with the reason; the caller goes on.
+    ``observer`` sees every live copy's particles when it wants a frame, and each copy's
+    wrench when the batch is done.
     """
     quality = Quality(quality)  # ValueError naming the allowed qualities
     q = quality.settings
@@ -269,7 +286,7 @@ def simulate_candidates(items: list[SimItem], plate: Plate, plans: dict[str, Ski
     sel = tuple(sorted(set().union(*(reach(items, w) for w, _ in windowed.values())))) if windowed else ()
     if not sel:  # the fork touches nothing: every outcome is the start state
         return [_unchanged(items, a, camera, plate) for a in plans]
-    out = {o.action: o for o in _simulate_batch(items, sel, plate, windowed, camera, quality, arch, seed)}
+    out = {o.action: o for o in _simulate_batch(items, sel, plate, windowed, camera, quality, arch, seed, observer)}
     return [out[a] for a in plans]
 
 
@@ -310,7 +327,15 @@ def _unchanged(items, action, camera, plate) -> SimOutcome:
                       item_map=item_map)
 
 
-def _simulate_batch(items, sel, plate, windowed, camera, quality, arch, seed) -> list[SimOutcome]:
+def _observe(observer: SimObserver | None, scene: mpm.Scene, actions: list[str], live: list[int],
+             colors: np.ndarray) -> None:
+    if observer is None or not observer.wants_frame(scene.time):
+        return
+    for k in live:
+        observer.frame(scene.time, actions[k], scene.positions(copy=k), colors, scene.fork_pose(k))
+
+
+def _simulate_batch(items, sel, plate, windowed, camera, quality, arch, seed, observer=None) -> list[SimOutcome]:
     actions = list(windowed)
     sim = [items[k] for k in sel]
     duration = max(d for _, d in windowed.values())
@@ -328,6 +353,7 @@ def _simulate_batch(items, sel, plate, windowed, camera, quality, arch, seed) ->
     scene.add_fork(plans, start_s=0.0)
     ends = [windowed[a][1] for a in actions]  # window plan time = scene time until a stop re-bases it
     spent = [0.0] * len(actions)  # wall time while each copy was live, shared among the live
+    colors = scene.colors() if observer is not None else np.zeros((0, 3))
     errors: dict[int, str] = {}
     # Each copy runs until its fork has played its window; a push that meets the wall early
     # ends its phase there (the stop re-bases the plan), so it finishes early too. A copy that
@@ -337,6 +363,7 @@ def _simulate_batch(items, sel, plate, windowed, camera, quality, arch, seed) ->
             if not scene.frozen(k) and (scene.fork_plan_time(k) >= ends[k] or scene.time >= duration):
                 scene.freeze(k)
         live = [k for k in range(len(actions)) if not scene.frozen(k)]
+        _observe(observer, scene, actions, live, colors)
         if not live:
             break
         t = time.perf_counter()
@@ -347,6 +374,9 @@ def _simulate_batch(items, sel, plate, windowed, camera, quality, arch, seed) ->
             scene.freeze(e.copy)
         for k in live:
             spent[k] += (time.perf_counter() - t) / len(live)
+    if observer is not None:
+        for k, a in enumerate(actions):
+            observer.done(a, scene.wrench(copy=k), tuple(p.name for p in plans[k].phases))
     out = []
     for k, a in enumerate(actions):
         if k in errors:

@@ -9,6 +9,7 @@ from pathlib import Path
 from ..cli import UsageError, check_robot
 from ..decision import PRE_ACQUISITION_ACTIONS
 from ..quality import Quality
+from . import _record_args as record_args
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -26,6 +27,8 @@ def _common(p: argparse.ArgumentParser) -> None:
                    help="then execute the plan in the simulated plate (MPM carries it from action to action): "
                         "pre-acquisition, re-observe, repeat once if not improved, acquisition planned for the "
                         "item as re-observed; writes execution.json")
+    record_args.add(p, "the run: the observation, segmentation and items, every simulated candidate's "
+                       "particles, fork, force and outcome, and the chosen plan")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -65,7 +68,7 @@ def _config(args):
 
 def _run(obs, args, camera_note: dict | None = None) -> int:
 
-    from ..pipeline import run_plate
+    from ..pipeline import chosen_plans, run_plate
     from ..report import summary_text, write_outputs
 
     check_robot(args.robot)
@@ -81,10 +84,19 @@ def _run(obs, args, camera_note: dict | None = None) -> int:
         est = obs.plate_frame
         say(f"no camera_pose given: plate frame estimated from the depth ({est.method.value}, outline radius "
             f"{est.radius_m * 1000:.0f} mm, confidence {est.confidence:.2f})")
-    result = run_plate(obs, cfg, progress=say)
+    recorder = record_args.open_recorder(args)
+    try:
+        result = run_plate(obs, cfg, progress=say, recorder=recorder)
+        if recorder is not None:
+            recorder.plan(summary_text(result).splitlines(), chosen_plans(result))
+    finally:
+        if recorder is not None:
+            recorder.close()
     if camera_note:
         result.camera.update(camera_note)
     files = write_outputs(Path(args.out), obs, result)
+    if recorder is not None:
+        files.append(recorder.options.path)
     print(summary_text(result), end="")
     if args.execute and result.items:
         files.append(_execute(obs, result, Path(args.out), say))

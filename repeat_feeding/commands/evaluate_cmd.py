@@ -46,6 +46,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--candidates", default=",".join(PRE_ACQUISITION_ACTIONS),
                    help="comma-separated pre-acquisition skills to simulate (default: all six)")
     p.add_argument("--checkpoint", help="SPANet-soft checkpoint (default: the bundled feature prior)")
+    p.add_argument("--record", action="store_true",
+                   help="write a Rerun recording of every plate, OUT/recordings/<plate>.rrd (what `demo --record` "
+                        "holds; needs the optional extra: pip install 'repeat-feeding[viz]')")
+    p.add_argument("--record-rate", type=float, default=10.0, metavar="HZ",
+                   help="with --record: the most particle frames per second of simulated time (default 10)")
     p.set_defaults(func=run)
 
 
@@ -62,7 +67,7 @@ def run(args) -> int:
         write_scores,
     )
     from ..evaluate_stats import group_scores, plate_changes
-    from ..executors import ExecutorUnavailable, run_local, run_ray
+    from ..executors import ExecutorUnavailable, PlateRecording, run_local, run_ray
     from ..pipeline import LoopConfig
 
     try:
@@ -75,12 +80,22 @@ def run(args) -> int:
         raise UsageError("--address is for --executor ray")
     cfg = LoopConfig(robot=args.robot, quality=args.quality, arch=args.arch, checkpoint=args.checkpoint,
                      candidates=tuple(c for c in args.candidates.split(",") if c))
+    record = None
+    if args.record:
+        from ..recording import RecordingUnavailable, RecordOptions, check_available
+
+        try:
+            check_available()
+            RecordOptions(Path(args.out) / "recordings" / "check.rrd", args.record_rate)  # the rate's check
+        except (RecordingUnavailable, ValueError) as e:
+            raise UsageError(f"--record: {e}") from None
+        record = PlateRecording(str((Path(args.out) / "recordings").resolve()), float(args.record_rate))
     if args.executor == "ray":
         def outcomes(todo):
-            return run_ray(todo, cfg, args.threads_per_task, args.address)
+            return run_ray(todo, cfg, args.threads_per_task, args.address, record=record)
     else:
         def outcomes(todo):
-            return run_local(todo, cfg, args.threads_per_task)
+            return run_local(todo, cfg, args.threads_per_task, record)
     from tqdm import tqdm
 
     out = Path(args.out)

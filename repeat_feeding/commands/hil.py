@@ -4,10 +4,12 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import tempfile
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from ..cli import UsageError, check_robot
+from . import _record_args as record_args
 
 if TYPE_CHECKING:
     import numpy as np
@@ -57,6 +59,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "default: the robot config's [devices] utensil (odrive when it has none)")
     p.add_argument("--log-dir", metavar="DIR", help="write session logs here (one sub-directory per run)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
+    record_args.add(p, "each run from its session log after it ended (never from the control loop): setpoints, "
+                       "measured F/T force, utensil heartbeats, phases and every stop", default_rate_hz=500.0)
     p.set_defaults(func=run)
 
 
@@ -103,13 +107,26 @@ def run(args: argparse.Namespace) -> int:
               file=sys.stderr)
         return 1
     wall = default_wall_at_m(robot, plan) if not args.wrench else None
+    recorder = record_args.open_recorder(args)
     runs: list[dict] = []
-    for fault in (faults or (None,)):
-        log_dir = Path(args.log_dir) / (fault or "nominal") if args.log_dir else None
-        hil_run = run_once(robot, plan, rep.trajectory, fault=fault, fault_at_s=args.fault_at, rate_hz=args.rate,
-                           realtime=args.clock == "real", ft_source=source, wall_at_m=wall, log_dir=log_dir,
-                           ft_tip_path_m=tip_path, ft_backend=FtBackend(ft), utensil_backend=UtensilBackend(utensil))
-        runs.append(hil_run.to_dict())
+    with tempfile.TemporaryDirectory(prefix="hil-record-") as scratch:
+        # a recording is made from the session logs: without --log-dir they go to a scratch folder
+        logs = Path(args.log_dir) if args.log_dir else (Path(scratch) if recorder is not None else None)
+        try:
+            for fault in (faults or (None,)):
+                log_dir = logs / (fault or "nominal") if logs is not None else None
+                hil_run = run_once(robot, plan, rep.trajectory, fault=fault, fault_at_s=args.fault_at,
+                                   rate_hz=args.rate, realtime=args.clock == "real", ft_source=source, wall_at_m=wall,
+                                   log_dir=log_dir, ft_tip_path_m=tip_path, ft_backend=FtBackend(ft),
+                                   utensil_backend=UtensilBackend(utensil))
+                runs.append(hil_run.to_dict())
+                if recorder is not None and log_dir is not None:
+                    from ..recording import record_hil_session
+
+                    record_hil_session(recorder, log_dir, fault or "nominal")
+        finally:
+            if recorder is not None:
+                recorder.close()
     ok = all(all(v for v in r["checks"].values() if isinstance(v, bool)) for r in runs)
     lat = [r["stop_latency_ms"] for r in runs if r["stop_latency_ms"] is not None]
     summary = {

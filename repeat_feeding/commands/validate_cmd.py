@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from ..cli import UsageError
+from . import _record_args as record_args
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -36,6 +37,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--save-plan", metavar="FILE", help="write the skill's SkillPlan JSON here")
     p.add_argument("--render", metavar="OUT", help="render the execution: OUT.mp4 or a folder of PNG frames (needs MUJOCO_GL=egl|osmesa)")
     p.add_argument("--fps", type=float, default=30.0, help="frames per second of --render (default 30)")
+    record_args.add(p, "the validated trajectory: the robot's links and the utensil moving along it, and the "
+                       "plan's tip path (one case: not with --all)", default_rate_hz=30.0)
     p.set_defaults(func=run)
 
 
@@ -61,6 +64,8 @@ def run(args: argparse.Namespace) -> int:
     from robots.validate import REQUIRED_CLEARANCE_M, clearance_text
     from robots.validation_cases import food_at, plan_skill, run_matrix
 
+    if args.all and args.record:
+        raise UsageError("--record records one validated case: give --skill or --trajectory, not --all")
     if args.all:
         broken: list[robots.ConfigFailure]
         if args.robot:
@@ -130,8 +135,21 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError("give --trajectory FILE, --skill NAME or --all")
     if args.save_plan:
         Path(args.save_plan).write_text(plan.to_json(indent=1))
+    recorder = record_args.open_recorder(args)
     report = robots.validate(robot, plan)
     print(report.to_json() if args.json else report.summary())
+    if recorder is not None:
+        from ..recording import record_trajectory
+
+        try:
+            if report.trajectory is None:
+                print("repeat-feeding validate: the recording holds no motion: validation produced no trajectory",
+                      file=sys.stderr)
+            else:
+                n = record_trajectory(recorder, robot, report.trajectory, plan)
+                print(f"recorded {n} frames to {recorder.options.path}", file=sys.stderr)
+        finally:
+            recorder.close()
     if args.render:
         from robots.render import RenderUnavailable, render_frames, write_video
 
