@@ -10,9 +10,9 @@ viewer). Entity paths, all in the plate frame (m):
   environment and bite size;
 - ``candidates/item<k>/<action>/particles``: the simulated particles over ``sim_time`` (s of
   scene time), coloured as rendered; ``.../fork`` the fork's pose with its tines, head bar and
-  neck; ``.../wrench/{fx,fy,fz,magnitude}`` the simulated F/T force (N, sensor frame) and
-  ``.../phases`` the phase boundaries as text events; ``.../outcome`` the rendered outcome and
-  ``.../success`` the re-predicted success per acquisition skill;
+  neck; ``.../wrench/{fx,fy,fz,magnitude,tx,ty,tz}`` the simulated F/T wrench (N, N m, sensor
+  frame) and ``.../phases`` the phase boundaries as text events; ``.../outcome`` the rendered
+  outcome and ``.../success`` the re-predicted success per acquisition skill;
 - ``plan``: the chosen plan of every item as a text document, and ``plan/item<k>/<skill>`` the
   tip path of each chosen step.
 
@@ -230,7 +230,8 @@ class CandidateRecorder:
             st.log(f"{path}/fork", rr.Transform3D(translation=pose.tip_pos_m, mat3x3=pose.tip_R))
 
     def done(self, action: str, wrench: mpm.Wrench, phase_names: tuple[str, ...]) -> None:
-        """One candidate's simulated F/T force (N, sensor frame) and its phase boundaries."""
+        """One candidate's simulated F/T wrench (force N, torque N m, sensor frame) and its phase
+        boundaries."""
         rr, st = self.rec.rr, self.rec.stream
         path = f"{self.base}/{action}"
         t = np.asarray(wrench.t_s, dtype=float)
@@ -241,6 +242,9 @@ class CandidateRecorder:
                 st.send_columns(f"{path}/wrench/{axis}", indexes=[times], columns=rr.Scalars.columns(scalars=f[:, i]))
             st.send_columns(f"{path}/wrench/magnitude", indexes=[times],
                             columns=rr.Scalars.columns(scalars=np.linalg.norm(f, axis=1)))
+            tq = np.asarray(wrench.torque_nm, dtype=float)
+            for i, axis in enumerate(("tx", "ty", "tz")):
+                st.send_columns(f"{path}/wrench/{axis}", indexes=[times], columns=rr.Scalars.columns(scalars=tq[:, i]))
             ph = np.asarray(wrench.phase_index)
             for k in np.concatenate([[0], np.flatnonzero(np.diff(ph) != 0) + 1]):
                 name = phase_names[ph[k]] if 0 <= ph[k] < len(phase_names) else str(ph[k])

@@ -81,7 +81,9 @@ class SimObserver(Protocol):
     :class:`repeat_feeding.recording.CandidateRecorder`). Scene time = each window plan's time
     until a stop re-bases it, s; positions in the plate frame, m."""
 
-    def wants_frame(self, t_s: float) -> bool: ...
+    def wants_frame(self, t_s: float) -> bool: ...  # asked once per chunk for every live copy
+
+    # every live copy when a frame is due, and each copy once more when its window is over
 
     def frame(self, t_s: float, action: str, positions_m: np.ndarray, colors: np.ndarray,
               pose: mpm.sensor.ForkPose | None) -> None: ...
@@ -362,6 +364,8 @@ def _simulate_batch(items, sel, plate, windowed, camera, quality, arch, seed, ob
         for k in range(len(actions)):
             if not scene.frozen(k) and (scene.fork_plan_time(k) >= ends[k] or scene.time >= duration):
                 scene.freeze(k)
+                if observer is not None:  # each copy's end state, whatever the frame rate
+                    observer.frame(scene.time, actions[k], scene.positions(copy=k), colors, scene.fork_pose(k))
         live = [k for k in range(len(actions)) if not scene.frozen(k)]
         _observe(observer, scene, actions, live, colors)
         if not live:

@@ -108,7 +108,8 @@ def test_a_recording_of_simulated_candidates_reads_back_with_rerun(tmp_path):
         # every frame the simulation handed over is in the file, at most 20 per s of simulated time
         assert parts.num_rows == spy.frames[a] >= 3
         t = np.array(parts.column(SIM_TIME).cast("int64").to_pylist()) * 1e-9
-        assert np.all(np.diff(np.floor(t / 0.05 + 1e-6)) >= 1)  # at most one frame per 1/20 s
+        # at most one frame per 1/20 s, and the copy's end state
+        assert np.all(np.diff(np.floor(t[:-1] / 0.05 + 1e-6)) >= 1) and t[-1] > t[-2]
         cols = [c for c in parts.column_names if c.endswith(":positions")]
         first = parts.column(cols[0])[0].as_py()
         assert len(first) == len(pos)  # every particle of the simulated item
