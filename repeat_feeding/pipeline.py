@@ -396,9 +396,10 @@ def _simulate_item(observation, content, index: int, actions, plate: Plate, conf
     camera = sim2real_camera(observation)
     say(f"item {index} ({item.food_class}): simulating {len(plans)} candidates")
     t0 = time.perf_counter()
-    observer = recorder.candidates_of(index) if recorder is not None else None
+    # the observer only when recording: a stand-in simulate_candidates need not know it
+    watch = {"observer": recorder.candidates_of(index)} if recorder is not None else {}
     outcomes = simulate_candidates(sim_items, plate, plans, camera, config.quality, config.mpm_arch, config.seed,
-                                   observer)
+                                   **watch)
     timer.add("simulate", time.perf_counter() - t0)
     cands = []
     t0 = time.perf_counter()
