@@ -217,6 +217,7 @@ def run_plate(observation, config: LoopConfig, plate: Plate | None = None,
     say("segmenting the plate")
     if recorder is not None:
         recorder.observation(observation)
+        recorder.plate_outline(plate.radius_m, plate.rim_height_m)
     instances = perception.segment(observation)
     timer.add("segment", time.perf_counter() - t)
     if not instances:

@@ -38,7 +38,6 @@ if TYPE_CHECKING:
 INSTALL_HINT = "pip install 'repeat-feeding[viz]'  (or: pip install -c constraints.txt 'rerun-sdk[catalog]')"
 APPLICATION_ID = "repeat-feeding"
 SIM_TIME = "sim_time"  # timeline of the simulated candidates: scene time, s
-STAGE = "stage"  # timeline of the loop's stages (sequence): observe, simulate item k, choose
 DEFAULT_RATE_HZ = 10.0
 #: every food class's id in the segmentation image (0: no food)
 CLASS_IDS: dict[str, int] = {c: i + 1 for i, c in enumerate((*FOOD_CLASSES, UNKNOWN_FOOD))}
@@ -97,27 +96,29 @@ class Recorder:
         options.path.parent.mkdir(parents=True, exist_ok=True)
         self.stream = rr.RecordingStream(APPLICATION_ID)
         self.stream.save(str(options.path))
-        self._stage = 0
+        self._candidates: list[str] = []  # entity paths of the simulated candidates, in order
+        self._observed = False
         self.stream.log("plate", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
 
-    # -- the clock ---------------------------------------------------------------------
-    def stage(self) -> int:
-        """Advance the stage timeline by one and return its value."""
-        self._stage += 1
-        self.stream.set_time(STAGE, sequence=self._stage)
-        return self._stage
+    def plate_outline(self, radius_m: float, rim_height_m: float) -> None:
+        """The plate's inner edge and the top of its rim (circles in the plate frame), m."""
+        a = np.linspace(0.0, 2 * np.pi, 73)
+        ring = np.stack([radius_m * np.cos(a), radius_m * np.sin(a), np.zeros_like(a)], axis=1)
+        top = ring + [0.0, 0.0, rim_height_m]
+        self.stream.log("plate/outline", self.rr.LineStrips3D([ring, top], radii=0.0005, colors=(120, 120, 130)),
+                        static=True)
 
     # -- what the robot saw -----------------------------------------------------------
     def observation(self, obs: Any) -> None:
         """A perception.Observation: RGB, depth (m), intrinsics and the camera pose."""
         rr = self.rr
-        self.stage()
+        self._observed = True
         h, w = obs.depth.shape
         T = np.asarray(obs.camera_pose, dtype=float)
-        self.stream.log("plate/camera", rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]))
-        self.stream.log("plate/camera", rr.Pinhole(image_from_camera=np.asarray(obs.K, dtype=float), resolution=[w, h]))
-        self.stream.log("plate/camera/rgb", rr.Image(np.ascontiguousarray(obs.rgb)))
-        self.stream.log("plate/camera/depth", rr.DepthImage(np.asarray(obs.depth, dtype=np.float32), meter=1.0))
+        self.stream.log("plate/camera", rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]), static=True)
+        self.stream.log("plate/camera", rr.Pinhole(image_from_camera=np.asarray(obs.K, dtype=float), resolution=[w, h]), static=True)
+        self.stream.log("plate/camera/rgb", rr.Image(np.ascontiguousarray(obs.rgb)), static=True)
+        self.stream.log("plate/camera/depth", rr.DepthImage(np.asarray(obs.depth, dtype=np.float32), meter=1.0), static=True)
 
     def segmentation(self, instances: list, items: list[FoodItem], shape: tuple[int, int]) -> None:
         """The segmentation (class ids labelled with the food classes) and the items.
@@ -138,22 +139,21 @@ class Recorder:
             if len(xs):
                 boxes.append((xs.min(), ys.min(), xs.max() - xs.min() + 1, ys.max() - ys.min() + 1))
                 labels.append(item_label(item))
-        self.stream.log("plate/camera/segmentation", rr.SegmentationImage(seg))
+        self.stream.log("plate/camera/segmentation", rr.SegmentationImage(seg), static=True)
         if boxes:
             self.stream.log("plate/camera/items", rr.Boxes2D(array=np.array(boxes, float), array_format=rr.Box2DFormat.XYWH,
-                                                              labels=labels))
+                                                              labels=labels), static=True)
         if items:
             self.stream.log("plate/items", rr.Boxes3D(
                 centers=[(it.centroid_m[0], it.centroid_m[1], it.centroid_m[2] + it.height_m / 2) for it in items],
                 half_sizes=[(it.extent_m[0] / 2, it.extent_m[1] / 2, it.height_m / 2) for it in items],
                 rotation_axis_angles=[rr.RotationAxisAngle(axis=(0, 0, 1), radians=it.major_axis_rad) for it in items],
-                labels=[item_label(it) for it in items]))
+                labels=[item_label(it) for it in items]), static=True)
 
     # -- what it simulated ------------------------------------------------------------
     def candidates_of(self, item_index: int) -> CandidateRecorder:
         """The observer :func:`repeat_feeding.simulate.simulate_candidates` logs item k's
         candidates through."""
-        self.stage()
         return CandidateRecorder(self, f"candidates/item{item_index}")
 
     def outcomes(self, item_index: int, outcomes: dict[str, Any], candidates: tuple, acquisitions: tuple[str, ...]) -> None:
@@ -168,14 +168,14 @@ class Recorder:
         base = f"candidates/item{item_index}"
         for a, o in outcomes.items():
             if o.rgb is not None:
-                self.stream.log(f"{base}/{a}/outcome", rr.Image(np.ascontiguousarray(o.rgb)))
+                self.stream.log(f"{base}/{a}/outcome", rr.Image(np.ascontiguousarray(o.rgb)), static=True)
         for c in candidates:
             if c.success is None:
-                self.stream.log(f"{base}/{c.action}/success", rr.TextDocument(f"no outcome: {c.error}"))
+                self.stream.log(f"{base}/{c.action}/success", rr.TextDocument(f"no outcome: {c.error}"), static=True)
                 continue
-            self.stream.log(f"{base}/{c.action}/success", rr.BarChart(np.asarray(c.success, dtype=float)))
+            self.stream.log(f"{base}/{c.action}/success", rr.BarChart(np.asarray(c.success, dtype=float)), static=True)
             text = ", ".join(f"{s} {v:.2f}" for s, v in zip(acquisitions, np.asarray(c.success), strict=False))
-            self.stream.log(f"{base}/{c.action}/success_text", rr.TextDocument(text))
+            self.stream.log(f"{base}/{c.action}/success_text", rr.TextDocument(text), static=True)
 
     # -- what it chose ----------------------------------------------------------------
     def plan(self, lines: list[str], paths: dict[str, SkillPlan]) -> None:
@@ -186,13 +186,33 @@ class Recorder:
             paths: ``item<k>/<skill>`` -> the step's SkillPlan.
         """
         rr = self.rr
-        self.stage()
-        self.stream.log("plan", rr.TextDocument("\n".join(lines), media_type=rr.MediaType.MARKDOWN))
+        self.stream.log("plan", rr.TextDocument("\n".join(lines), media_type=rr.MediaType.TEXT), static=True)
         for key, p in paths.items():
-            self.stream.log(f"plan/{key}", rr.LineStrips3D([p.stacked()["tip_pos_m"]], radii=0.0008, labels=[key]))
+            self.stream.log(f"plan/{key}", rr.LineStrips3D([p.stacked()["tip_pos_m"]], radii=0.0008, labels=[key]), static=True)
+
+    def blueprint(self) -> Any:
+        """The viewer's layout: the camera's images and the plan beside one 3-D tab per simulated
+        candidate (its particles and fork on the plate) and the candidates' force plots."""
+        import rerun.blueprint as rrb
+
+        left = rrb.Vertical(rrb.Spatial2DView(origin="plate/camera", name="camera"),
+                            rrb.TextDocumentView(origin="plan", name="plan"))
+        parts: list[Any] = [left]
+        if self._candidates:
+            tabs = [rrb.Spatial3DView(origin=c, contents=["$origin/**", "/plate/outline", "/plate/items"],
+                                      name=c.removeprefix("candidates/")) for c in self._candidates]
+            plots = [rrb.TimeSeriesView(origin=f"{c}/wrench", name=f"{c.removeprefix('candidates/')} force")
+                     for c in self._candidates]
+            parts.append(rrb.Vertical(rrb.Tabs(*tabs), rrb.Tabs(*plots), row_shares=[3, 1]))
+        else:
+            parts.append(rrb.Spatial3DView(origin="/", name="3-D"))
+        return rrb.Blueprint(rrb.Horizontal(*parts, column_shares=[1, 2]), collapse_panels=False)
 
     def close(self) -> None:
-        """Write what is buffered and close the file."""
+        """Send the layout (a REPeat run's; other recordings keep the viewer's own), write what
+        is buffered and close the file."""
+        if self._observed:
+            self.stream.send_blueprint(self.blueprint())
         self.stream.flush()
         self.stream.disconnect()
 
@@ -221,6 +241,8 @@ class CandidateRecorder:
         rr, st = self.rec.rr, self.rec.stream
         st.set_time(SIM_TIME, duration=float(t_s))
         path = f"{self.base}/{action}"
+        if path not in self.rec._candidates:
+            self.rec._candidates.append(path)
         st.log(f"{path}/particles", rr.Points3D(np.asarray(positions_m, np.float32),
                                                 colors=(np.clip(colors, 0, 1) * 255).astype(np.uint8), radii=0.0008))
         if pose is not None:

@@ -208,3 +208,26 @@ def test_rerun_web_viewer_in_headless_chromium_draws_a_recording(tmp_path):
 
     img = cv2.imread(str(tmp_path / "shot.png"))
     assert img is not None and img.shape[0] > 400 and img.std() > 12.0  # the viewer drew something
+
+
+def test_a_run_s_recording_carries_a_layout_with_one_3d_tab_per_candidate(tmp_path):
+    pytest.importorskip("rerun")
+    from rerun.chunk import RrdReader
+
+    import perception
+    from repeat_feeding.recording import Recorder
+
+    obs, _ = perception.synthetic.load_plate("plate_09")
+    rec = Recorder(RecordOptions(tmp_path / "r.rrd", rate_hz=10.0))
+    rec.observation(obs)
+    rec.plate_outline(0.1, 0.02)
+    cands = rec.candidates_of(1)
+    for a in ("cut", "flip"):
+        cands.frame(0.0, a, np.zeros((5, 3)), np.ones((5, 3)), None)
+    bp = rec.blueprint()
+    rec.close()
+    tabs = bp.root_container.contents[1].contents[0]  # beside the camera: the candidates' tabs
+    assert [v.name for v in tabs.contents] == ["item1/cut", "item1/flip"]
+    assert all(v.origin == f"candidates/item1/{a}" for v, a in zip(tabs.contents, ("cut", "flip"), strict=True))
+    reader = RrdReader(tmp_path / "r.rrd")
+    assert reader.blueprints(), "the layout is in the file"
