@@ -217,22 +217,33 @@ class Recorder:
         self.stream.disconnect()
 
 
+class RateGate:
+    """At most one sample per period of a clock: ``due(t)`` is True for the first time at or
+    after each multiple of ``1 / rate_hz``, s."""
+
+    def __init__(self, rate_hz: float) -> None:
+        self.period_s = 1.0 / rate_hz
+        self._next_t = 0.0
+
+    def due(self, t_s: float) -> bool:
+        if t_s + 1e-9 < self._next_t:
+            return False
+        self._next_t = (math.floor(t_s / self.period_s + 1e-9) + 1) * self.period_s
+        return True
+
+
 class CandidateRecorder:
     """Logs one item's simulated candidates (the observer of ``simulate_candidates``)."""
 
     def __init__(self, recorder: Recorder, base: str) -> None:
         self.rec = recorder
         self.base = base
-        self.period_s = 1.0 / recorder.options.rate_hz
-        self._next_t = 0.0
+        self._gate = RateGate(recorder.options.rate_hz)
         self._shapes: set[str] = set()
 
     def wants_frame(self, t_s: float) -> bool:
         """Whether a frame at scene time t_s is due (the rate limit), s."""
-        if t_s + 1e-9 < self._next_t:
-            return False
-        self._next_t = (math.floor(t_s / self.period_s + 1e-9) + 1) * self.period_s
-        return True
+        return self._gate.due(t_s)
 
     def frame(self, t_s: float, action: str, positions_m: np.ndarray, colors: np.ndarray,
               pose: mpm.sensor.ForkPose | None) -> None:
@@ -371,15 +382,13 @@ def record_hil_session(recorder: Recorder, session_dir: Path, run: str) -> int:
     if not recs:
         return 0
     t0 = float(recs[0]["t_s"])
-    period = 1.0 / recorder.options.rate_hz
-    kept, next_t = [], 0.0
+    gate = RateGate(recorder.options.rate_hz)
+    kept = []
     for r in recs:
         t = float(r["t_s"]) - t0
         new_stop = r["decision"]["new"] and r["decision"]["kind"] != "none"
-        if t + 1e-9 >= next_t or new_stop:
+        if gate.due(t) or new_stop:
             kept.append((t, r))
-            if t + 1e-9 >= next_t:
-                next_t = (math.floor(t / period + 1e-9) + 1) * period
     times = rr.TimeColumn(HIL_TIME, duration=np.array([t for t, _ in kept]))
     sp = np.array([r["sp_q"] for _, r in kept], dtype=float)
     for j in range(sp.shape[1]):

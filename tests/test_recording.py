@@ -2,6 +2,7 @@
 candidates read back with Rerun's own reader (its dataframe API)."""
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
@@ -77,6 +78,7 @@ def test_a_recording_of_simulated_candidates_reads_back_with_rerun(tmp_path):
     import mpm
     import perception
     import skills
+    from perception.sim2real import sim2real_camera
     from repeat_feeding.recording import SIM_TIME, Recorder
     from repeat_feeding.simulate import QUALITY, Quality, SimItem, simulate_candidates
 
@@ -87,7 +89,7 @@ def test_a_recording_of_simulated_candidates_reads_back_with_rerun(tmp_path):
     item = SimItem(food, pos, np.tile([0.95, 0.95, 0.9], (len(pos), 1)), "rice", vol)
     plans = {a: skills.get(a).for_food(food, plate).plan(food, plate) for a in ("push_pos_x", "cut")}
     obs, _ = perception.synthetic.load_plate("plate_09")
-    camera = __import__("perception.sim2real", fromlist=["sim2real_camera"]).sim2real_camera(obs)
+    camera = sim2real_camera(obs)
 
     path = tmp_path / "cand.rrd"
     rec = Recorder(RecordOptions(path, rate_hz=20.0))
@@ -200,7 +202,7 @@ def test_rerun_web_viewer_in_headless_chromium_draws_a_recording(tmp_path):
     rrd = tmp_path / "v.rrd"
     assert main(["validate", "--robot", "franka_panda", "--skill", "scoop", "--record", str(rrd), "--record-rate", "5"]) == 0
     root = Path(__file__).resolve().parent.parent
-    env = dict(__import__("os").environ, PATH=f"{Path(sys.executable).parent}:{__import__('os').environ['PATH']}")
+    env = dict(os.environ, PATH=f"{Path(sys.executable).parent}:{os.environ['PATH']}")
     r = subprocess.run([sys.executable, str(root / "tools" / "rerun-screenshot"), str(rrd), str(tmp_path / "shot.png"),
                         "--wait", "240", "--settle", "2"], capture_output=True, text=True, timeout=400, env=env)
     assert r.returncode == 0, r.stdout + r.stderr
