@@ -77,15 +77,13 @@ def run_plate_task(spec, config: LoopConfig, threads: int | None = None,
     try:
         recorder = None
         if record is not None:
-            from .pipeline import chosen_plans
-            from .recording import Recorder, RecordOptions
-            from .report import summary_text
+            from .recording import Recorder, RecordOptions, record_result
 
             recorder = Recorder(RecordOptions(Path(record.folder) / f"{spec.name}.rrd", record.rate_hz))
         try:
             res = run_plate(spec.observation(), config, recorder=recorder)
             if recorder is not None:
-                recorder.plan(summary_text(res).splitlines(), chosen_plans(res))
+                record_result(recorder, res)
         finally:
             if recorder is not None:
                 recorder.close()

@@ -68,7 +68,7 @@ def _config(args):
 
 def _run(obs, args, camera_note: dict | None = None) -> int:
 
-    from ..pipeline import chosen_plans, run_plate
+    from ..pipeline import run_plate
     from ..report import summary_text, write_outputs
 
     check_robot(args.robot)
@@ -88,7 +88,9 @@ def _run(obs, args, camera_note: dict | None = None) -> int:
     try:
         result = run_plate(obs, cfg, progress=say, recorder=recorder)
         if recorder is not None:
-            recorder.plan(summary_text(result).splitlines(), chosen_plans(result))
+            from ..recording import record_result
+
+            record_result(recorder, result)
     finally:
         if recorder is not None:
             recorder.close()
