@@ -77,7 +77,8 @@ def run_plate_task(spec, config: LoopConfig, threads: int | None = None,
     try:
         recorder = None
         if record is not None:
-            from .recording import Recorder, RecordOptions, record_result
+            from .recording import Recorder, RecordOptions
+            from .report import record_result
 
             recorder = Recorder(RecordOptions(Path(record.folder) / f"{spec.name}.rrd", record.rate_hz))
         try:

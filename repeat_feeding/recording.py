@@ -410,15 +410,6 @@ def record_hil_session(recorder: Recorder, session_dir: Path, run: str) -> int:
     return len(kept)
 
 
-def record_result(recorder: Recorder, result: Any) -> None:
-    """A REPeat run's chosen plan (its summary and each step's tip path) from its
-    :class:`repeat_feeding.pipeline.PlateResult`."""
-    from .pipeline import chosen_plans
-    from .report import summary_text
-
-    recorder.plan(summary_text(result).splitlines(), chosen_plans(result))
-
-
 def item_label(item: FoodItem) -> str:
     """``k: class (environment, bite-sized or not)``."""
     return f"{item.item_id}: {item.food_class} ({item.environment}, {'bite' if item.bite_sized else 'not a bite'})"

@@ -1,15 +1,19 @@
-"""What a REPeat run leaves on disk: plan.json (atomically), pictures and a text summary."""
+"""What a REPeat run leaves behind: plan.json (atomically), pictures, a text summary, and its plan in a recording."""
 from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from skills import SkillKind
 from skills.files import write_atomic
 
-from .pipeline import PlateResult, plan_key
+from .pipeline import PlateResult, chosen_plans, plan_key
+
+if TYPE_CHECKING:
+    from .recording import Recorder
 
 
 def summary_text(result: PlateResult) -> str:
@@ -30,6 +34,11 @@ def summary_text(result: PlateResult) -> str:
         lines += [f"    note: {n}" for n in d.notes]
     lines.append("timings: " + ", ".join(f"{k} {v:.2f} s" for k, v in result.timings_s.items()))
     return "\n".join(lines) + "\n"
+
+
+def record_result(recorder: Recorder, result: PlateResult) -> None:
+    """Log a REPeat run's chosen plan (its summary and each step's tip path) into its recording."""
+    recorder.plan(summary_text(result).splitlines(), chosen_plans(result))
 
 
 def _project(obs, pts_plate: np.ndarray) -> np.ndarray:

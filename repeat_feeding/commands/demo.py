@@ -88,7 +88,7 @@ def _run(obs, args, camera_note: dict | None = None) -> int:
     try:
         result = run_plate(obs, cfg, progress=say, recorder=recorder)
         if recorder is not None:
-            from ..recording import record_result
+            from ..report import record_result
 
             record_result(recorder, result)
     finally:
