@@ -21,3 +21,13 @@ class UtensilBackend(Enum):
     #: two Dynamixel servos, Protocol 2.0 on a serial port (:mod:`hw_bridge.dynamixel`,
     #: :class:`hw_bridge.dxl_utensil.DynamixelUtensil`)
     DYNAMIXEL = "dynamixel"
+
+
+class DynamixelWorker(Enum):
+    """Where the Dynamixel utensil's write-and-read cycle runs in real time."""
+
+    #: a child process that owns the serial port (:class:`hw_bridge.dxl_process.DynamixelUtensilProcess`)
+    PROCESS = "process"
+    #: a thread of the bridge's process (:class:`hw_bridge.dxl_utensil.DynamixelUtensil`), which
+    #: competes with the control loop for the interpreter
+    THREAD = "thread"

@@ -6,11 +6,14 @@
    (jitter) p50 / p99 / max and deadline misses (cycle work running past the next cycle's start);
    then 500 Hz again writing a session log (every cycle and CAN frame, in a temporary folder),
    side by side with the run without, 500 Hz with the F/T on a (simulated) Net F/T over UDP, and
-   500 Hz with FLAIR's devices (the Net F/T and the Dynamixel utensil behind a fake serial port).
+   500 Hz with FLAIR's devices (the Net F/T and the Dynamixel utensil, the servos behind a
+   pseudo-terminal and the utensil's worker in a process of its own, ``--dynamixel-worker
+   process``, or a thread of the bridge's, ``thread``).
 2. Stop latency: ``--trials`` (30) short runs at 1 kHz with a force spike over the limit at a
    random time; the latency is from the over-threshold F/T frame on the bus to the bridge's STOP
    frame on the bus (timestamps of a passive node on the same virtual bus); then the same with
-   the Net F/T, from the client's receipt of the over-threshold record to the STOP frame.
+   the Net F/T, from the client's receipt of the over-threshold record to the STOP frame, and
+   with FLAIR's devices (the Net F/T and the Dynamixel utensil).
 
 The simulated devices run in a process of their own (``--devices process``, the default; CAN
 over a UDP bus between the processes) or as threads of the bridge's process (``--devices
@@ -33,7 +36,7 @@ import sys
 
 import numpy as np
 
-from .backends import FtBackend, UtensilBackend
+from .backends import DynamixelWorker, FtBackend, UtensilBackend
 from .hil import prepare, run_once
 from .sim.wrench import no_wrench
 from .streamer import Stage
@@ -51,7 +54,8 @@ def judge(repeats: list[list[dict]], stop_latency_p99_ms: float, busy_core: bool
     with a core kept busy only the 500 us bound applies; 1 kHz at most 10 deadline misses per
     10,000 cycles in 80 % of the runs; the 500 Hz bridge work p99 (the cycle less its wait for the
     F/T reply, which is the device's time) <= 300 us in every run; no
-    run of the 500 Hz row ended in a safety stop; stop latency p99 <= 2 ms."""
+    run of the 500 Hz row ended in a safety stop; stop latency p99 <= 2 ms (``stop_latency_p99_ms``:
+    the slowest of the device pairs measured)."""
     n = len(repeats)
     need = math.ceil(0.8 * n - 1e-9)
     r500 = [rr[1] for rr in repeats]
@@ -94,7 +98,7 @@ def steal_pct(before: list[int] | None, after: list[int] | None) -> float | None
 
 def _stream(robot, plan, traj, rate_hz: float, seconds: float, log: bool = False,
             ft: FtBackend = FtBackend.ATI_CAN, utensil: UtensilBackend = UtensilBackend.ODRIVE,
-            devices: str = "process") -> dict:
+            devices: str = "process", dxl_worker: DynamixelWorker = DynamixelWorker.PROCESS) -> dict:
     import tempfile
 
     in_process = devices == "thread"
@@ -102,11 +106,14 @@ def _stream(robot, plan, traj, rate_hz: float, seconds: float, log: bool = False
     with tempfile.TemporaryDirectory() as tmp:
         run = run_once(robot, plan, traj, rate_hz=rate_hz, realtime=True, max_duration_s=seconds,
                        hold_after_s=seconds, bus_monitor=False, log_dir=f"{tmp}/session" if log else None,
-                       ft_backend=ft, utensil_backend=utensil, device_process=not in_process)
+                       ft_backend=ft, utensil_backend=utensil, device_process=not in_process,
+                       dynamixel_worker=dxl_worker)
     steal = steal_pct(cpu0, cpu_times())
     r = run.result
     return {"rate_hz": rate_hz, "ft": ft.value, "utensil": utensil.value, "session_log": log, "steal_pct": steal,
-            "devices": "thread" if in_process else "process", "seconds": seconds, "cycles": r.cycles,
+            "devices": "thread" if in_process else "process",
+            "dynamixel_worker": dxl_worker.value if utensil is UtensilBackend.DYNAMIXEL and not in_process else None,
+            "seconds": seconds, "cycles": r.cycles,
             "jitter_p50_us": r.jitter_us(50),
             "jitter_p99_us": r.jitter_us(99), "jitter_max_us": float(r.lateness_us.max()),
             "busy_p50_us": float(np.percentile(r.busy_us, 50)), "busy_p99_us": float(np.percentile(r.busy_us, 99)),
@@ -117,7 +124,8 @@ def _stream(robot, plan, traj, rate_hz: float, seconds: float, log: bool = False
 
 
 def _latency(robot, plan, traj, trials: int, seed: int, ft: FtBackend = FtBackend.ATI_CAN,
-             devices: str = "process") -> dict:
+             devices: str = "process", utensil: UtensilBackend = UtensilBackend.ODRIVE,
+             dxl_worker: DynamixelWorker = DynamixelWorker.PROCESS) -> dict:
     rng = np.random.default_rng(seed)
     zero = no_wrench  # no contact needed: the spike is the load
     lat = []
@@ -125,14 +133,14 @@ def _latency(robot, plan, traj, trials: int, seed: int, ft: FtBackend = FtBacken
     for _ in range(trials):
         run = run_once(robot, plan, traj, fault="force_spike", fault_at_s=float(rng.uniform(0.03, 0.08)),
                        rate_hz=1000.0, realtime=True, ft_source=zero, max_duration_s=0.3, ft_backend=ft,
-                       device_process=devices == "process")
+                       device_process=devices == "process", utensil_backend=utensil, dynamixel_worker=dxl_worker)
         if run.stop_latency_ms is not None:
             lat.append(run.stop_latency_ms)
         else:
             first = run.result.safety_stop_records()[:1]
             unmeasured.append(first[0]["cause"] if first else "no stop")
     a = np.array(lat) if lat else np.array([np.nan])
-    return {"ft": ft.value, "trials": trials, "measured": len(lat), "unmeasured": unmeasured, "stop_latency_p50_ms": float(np.percentile(a, 50)),
+    return {"ft": ft.value, "utensil": utensil.value, "trials": trials, "measured": len(lat), "unmeasured": unmeasured, "stop_latency_p50_ms": float(np.percentile(a, 50)),
             "stop_latency_p99_ms": float(np.percentile(a, 99)), "stop_latency_max_ms": float(np.max(a))}
 
 
@@ -166,6 +174,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="where the simulated devices run: their own process (default; as real devices, they do "
                          "not share the bridge's interpreter) or threads of the bridge's process (as before issue "
                          "17); the Dynamixel row always runs them in threads (its fake serial port stays in-process)")
+    ap.add_argument("--dynamixel-worker", choices=[w.value for w in DynamixelWorker], default="process",
+                    help="where the Dynamixel utensil's write-and-read cycle runs in the FLAIR rows: a process "
+                         "of its own (default) or a thread of the bridge's process (as before)")
     ap.add_argument("--busy-core", action="store_true",
                     help="keep one core busy with another process (a spinning loop) while streaming")
     ap.add_argument("--json", action="store_true", help="print JSON instead of the table")
@@ -197,6 +208,7 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     traj = rep.trajectory
     dev = a.devices
+    dxl = DynamixelWorker(a.dynamixel_worker)
     repeats = []
     hog = _start_busy_core() if a.busy_core else None
     try:
@@ -206,12 +218,14 @@ def main(argv: list[str] | None = None) -> int:
                     _stream(robot, plan, traj, 500.0, a.seconds, log=True, devices=dev),
                     _stream(robot, plan, traj, 500.0, a.seconds, ft=FtBackend.NETFT, devices=dev),
                     _stream(robot, plan, traj, 500.0, a.seconds, ft=FtBackend.NETFT, utensil=UtensilBackend.DYNAMIXEL,
-                            devices=dev)]
+                            devices=dev, dxl_worker=dxl)]
             for r in rows:
                 r["repeat"] = i
             repeats.append(rows)
         lat = _latency(robot, plan, traj, a.trials, a.seed, devices=dev)
         lat_netft = _latency(robot, plan, traj, a.trials, a.seed, ft=FtBackend.NETFT, devices=dev)
+        lat_flair = _latency(robot, plan, traj, a.trials, a.seed, ft=FtBackend.NETFT, devices=dev,
+                             utensil=UtensilBackend.DYNAMIXEL, dxl_worker=dxl)
     finally:
         if hog is not None:
             hog.kill()
@@ -226,13 +240,17 @@ def main(argv: list[str] | None = None) -> int:
                       f"{platform.python_version()}, load avg {os.getloadavg()[0]:.1f} at start",
            "scheduler": sched, "pinned": pinned, "devices": dev, "busy_core": a.busy_core,
            "streaming": rows, "repeats": repeats, "spread": spread,
-           "stop_latency": lat, "stop_latency_netft": lat_netft,
-           "targets": judge(repeats, lat["stop_latency_p99_ms"], a.busy_core)}
+           "dynamixel_worker": dxl.value,
+           "stop_latency": lat, "stop_latency_netft": lat_netft, "stop_latency_flair": lat_flair,
+           # every device pair's stop: the slowest p99 is judged (a NaN, no trial measured, fails)
+           "targets": judge(repeats, max((x["stop_latency_p99_ms"] for x in (lat, lat_netft, lat_flair)),
+                                         key=lambda v: math.inf if math.isnan(v) else v), a.busy_core)}
     out["meets_targets"] = all(out["targets"].values())
     if a.json:
         print(json.dumps(out, indent=1))
         return 0
-    print(f"hw_bridge benchmark on {out['machine']}, {sched}, {pinned}, devices in {dev}s"
+    print(f"hw_bridge benchmark on {out['machine']}, {sched}, {pinned}, devices in {dev}s, "
+          f"Dynamixel worker in a {dxl.value}"
           f"{', one core kept busy' if a.busy_core else ''} ({a.robot}, {a.skill}, simulated devices, virtual CAN)")
     print(f"{'rate':>8} {'F/T':>7} {'utensil':>9} {'devices':>8} {'log':>4} {'cycles':>7} {'jitter p50':>11} {'p99':>9} {'max':>9} "
           f"{'busy p99':>9} {'work p99':>9} {'misses':>7} {'steal':>6}")
@@ -259,6 +277,10 @@ def main(argv: list[str] | None = None) -> int:
     print(f"stop latency, Net F/T (record over the limit received -> STOP frame), {ln['measured']}/{ln['trials']} trials: "
           f"p50 {ln['stop_latency_p50_ms']:.3f} ms, p99 {ln['stop_latency_p99_ms']:.3f} ms, "
           f"max {ln['stop_latency_max_ms']:.3f} ms" + _unmeasured(ln))
+    lf = lat_flair
+    print(f"stop latency, Net F/T and Dynamixel utensil ({dxl.value} worker), {lf['measured']}/{lf['trials']} trials: "
+          f"p50 {lf['stop_latency_p50_ms']:.3f} ms, p99 {lf['stop_latency_p99_ms']:.3f} ms, "
+          f"max {lf['stop_latency_max_ms']:.3f} ms" + _unmeasured(lf))
     print("targets (issue 17): " + ", ".join(f"{k} {'met' if v else 'NOT met'}" for k, v in out["targets"].items())
           + f" -> {'all met' if out['meets_targets'] else 'NOT all met'}")
     return 0

@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 import threading
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -38,6 +39,31 @@ def _sdk():
     except ImportError as e:  # pragma: no cover - it is a dependency; a broken install says so
         raise BackendUnavailable(f"the Dynamixel utensil needs dynamixel-sdk ({e})") from None
     return dynamixel_sdk
+
+
+@dataclass(frozen=True)
+class ServoReadings:
+    """Pitch and roll's last good reads. ok_t_s: clock time of each servo's last complete read
+    (state and error status), s, None before the first; hardware_error: Hardware Error Status bits;
+    torque_on; pos_rad, vel_rad_s, current_a: present position rad, velocity rad/s, current A;
+    failed_reads: reads that failed (a timeout, a corrupt packet); stale_replies: late status
+    packets skipped."""
+
+    ok_t_s: tuple[float | None, float | None]
+    hardware_error: tuple[int, int]
+    torque_on: tuple[bool, bool]
+    pos_rad: tuple[float, float]
+    vel_rad_s: tuple[float, float]
+    current_a: tuple[float, float]
+    failed_reads: int
+    stale_replies: int
+
+
+#: The worker's write-and-read period, s: the control cycle of ROBOTIS's own Dynamixel framework
+#: (``control_cycle = 8`` ms in its Protocol 2.0 managers' robot files). Each cycle is a sync write
+#: and a sync read in Python; the host's position loop (gain 4 1/s, a 250 ms time constant) does
+#: not need it faster, and the velocity feed-forward carries the motion between cycles.
+WORKER_PERIOD_S = 0.008
 
 
 class DynamixelUtensil:
@@ -60,7 +86,7 @@ class DynamixelUtensil:
     MODES = (dx.OperatingMode.VELOCITY, dx.OperatingMode.EXTENDED_POSITION)
 
     def __init__(self, port, clock: Clock, ids: tuple[int, int] = (dx.PITCH_ID, dx.ROLL_ID), gain: float = 4.0,
-                 period_s: float = 0.004, worker: bool = True, mode: dx.OperatingMode = dx.OperatingMode.VELOCITY,
+                 period_s: float = WORKER_PERIOD_S, worker: bool = True, mode: dx.OperatingMode = dx.OperatingMode.VELOCITY,
                  position_limits_rad: tuple[tuple[float, float], tuple[float, float]] | None = None):
         sdk = _sdk()
         self.sdk, self.port, self.clock = sdk, port, clock
@@ -270,6 +296,15 @@ class DynamixelUtensil:
             self._torque[k] = False
 
     # -- control thread -----------------------------------------------------------------------
+    def readings(self) -> ServoReadings:
+        """Both servos' last good reads, as :class:`ServoReadings` (what
+        :class:`hw_bridge.dxl_process.DynamixelUtensilProcess` hands from its process to the bridge's)."""
+        with self._lock:
+            return ServoReadings((self._ok_t[0], self._ok_t[1]), (self._hw[0], self._hw[1]),
+                                 (self._torque[0], self._torque[1]), (self._pos[0], self._pos[1]),
+                                 (self._vel[0], self._vel[1]), (self._current[0], self._current[1]),
+                                 self.failed_reads, self.stale_replies)
+
     def status(self) -> UtensilStatus:
         now = self.clock.now()
         with self._lock:

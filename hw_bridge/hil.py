@@ -15,9 +15,10 @@ from . import ati
 from .arm.mujoco_arm import MujocoArm
 from .arm.udp_arm import UdpArm
 from .ati import AtiIds, nano25_like_calibration
-from .backends import FtBackend, UtensilBackend
+from .backends import DynamixelWorker, FtBackend, UtensilBackend
 from .bridge import BusEndpoint
 from .clock import MonotonicClock, SimClock
+from .dxl_process import DynamixelUtensilProcess
 from .dxl_utensil import DynamixelUtensil, dynamixel_options, open_port
 from .errors import ConfigError
 from .executor import PlanExecutor, phase_specs
@@ -74,6 +75,9 @@ class HilWorld:
             (:mod:`hw_bridge.sim.device_process`: CAN over a UDP bus, the arm over UDP), so they do
             not compete with the control loop for its interpreter. Default: in real time with the
             ODrive utensil; a stepped clock keeps them in this process, stepped by it.
+        dynamixel_worker: with the Dynamixel utensil and the devices in their own process, where
+            the utensil's write-and-read cycle runs: a process of its own (default,
+            :class:`~hw_bridge.dxl_process.DynamixelUtensilProcess`) or a thread of the bridge's.
     """
 
     def __init__(self, robot, plan, trajectory, clock, ft_source="mujoco", wall_at_m: float | None = None,
@@ -81,8 +85,9 @@ class HilWorld:
                  monitor_config: MonitorConfig = MonitorConfig(), rate_hz: float = 500.0, bus_monitor: bool = True,
                  ft_tip_path_m: np.ndarray | None = None, ft_backend: FtBackend = FtBackend.ATI_CAN,
                  datagram_fault: DatagramFault | None = None, utensil_backend: UtensilBackend = UtensilBackend.ODRIVE,
-                 device_process: bool | None = None):
+                 device_process: bool | None = None, dynamixel_worker: DynamixelWorker = DynamixelWorker.PROCESS):
         self.ft_backend = FtBackend(ft_backend)
+        self.dynamixel_worker = DynamixelWorker(dynamixel_worker)
         self.utensil_backend = UtensilBackend(utensil_backend)
         self.robot, self.plan, self.traj, self.clock = robot, plan, trajectory, clock
         self.monitor_config, self.rate_hz = monitor_config, rate_hz
@@ -141,11 +146,14 @@ class HilWorld:
             self.session = SessionLog(self.log_dir, self._header())
         self.endpoint = BusEndpoint(self.bridge_bus, [], log=self.session.can if self.session else None)
         self.ft: FtClient | NetFtClient
-        self.utensil: UtensilClient | DynamixelUtensil
+        self.utensil: UtensilClient | DynamixelUtensil | DynamixelUtensilProcess
         if self.utensil_backend is UtensilBackend.DYNAMIXEL and self.devices is not None:
             assert self.devices.dynamixel_port is not None  # the child made the servos' pty
-            self.utensil = DynamixelUtensil(open_port(self.devices.dynamixel_port), clock, worker=True,
-                                            **dynamixel_options(self.robot))
+            if self.dynamixel_worker is DynamixelWorker.PROCESS:
+                self.utensil = DynamixelUtensilProcess(self.devices.dynamixel_port, clock, **dynamixel_options(self.robot))
+            else:
+                self.utensil = DynamixelUtensil(open_port(self.devices.dynamixel_port), clock, worker=True,
+                                                **dynamixel_options(self.robot))
         elif self.utensil_backend is UtensilBackend.DYNAMIXEL:
             # on the stepped clock the servos move in its time and the utensil is read at its ticks
             stepped = isinstance(clock, SimClock)
@@ -218,7 +226,7 @@ class HilWorld:
             self.runner.stop()
         if isinstance(self.arm, UdpArm):
             self.arm.close()
-        if isinstance(self.utensil, DynamixelUtensil):
+        if isinstance(self.utensil, DynamixelUtensil | DynamixelUtensilProcess):
             self.utensil.close()  # before its servos' process: the port would vanish under its worker
         if self.devices is not None:
             self.devices.close()
@@ -350,14 +358,16 @@ def run_once(robot, plan, trajectory, *, fault: str | None = None, fault_at_s: f
              max_duration_s: float = 60.0, monitor_config: MonitorConfig = MonitorConfig(), seed: int = 0,
              hold_after_s: float = 0.0, fault_force_n: float = 40.0, bus_monitor: bool = True,
              ft_tip_path_m: np.ndarray | None = None, ft_backend: FtBackend = FtBackend.ATI_CAN,
-             utensil_backend: UtensilBackend = UtensilBackend.ODRIVE, device_process: bool | None = None) -> HilRun:
+             utensil_backend: UtensilBackend = UtensilBackend.ODRIVE, device_process: bool | None = None,
+             dynamixel_worker: DynamixelWorker = DynamixelWorker.PROCESS) -> HilRun:
     """Run the plan once through the bridge against the simulated devices, optionally with one
     fault starting ``fault_at_s`` after streaming starts. ``ft_source``, ``wall_at_m`` and
     ``ft_tip_path_m``: the F/T simulator's wrench source (see :class:`HilWorld`); ``ft_backend``:
     the F/T link; ``utensil_backend``: the utensil's drives. With the Net F/T, the link faults (drop,
     delay, duplicate, corrupt, reorder) act on its datagrams; notifier_death stays on the CAN bus
     (the utensil's). ``device_process``: the simulated devices in a process of their own (default:
-    in real time with the ODrive utensil; see :class:`HilWorld`)."""
+    in real time with the ODrive utensil; see :class:`HilWorld`); ``dynamixel_worker``: where the
+    Dynamixel utensil's cycle runs (see :class:`HilWorld`)."""
     ft_backend = FtBackend(ft_backend)
     clock = MonotonicClock() if realtime else SimClock()
     cfg = StreamConfig(rate_hz=rate_hz, max_duration_s=max_duration_s, hold_after_s=hold_after_s)
@@ -366,7 +376,7 @@ def run_once(robot, plan, trajectory, *, fault: str | None = None, fault_at_s: f
                      BusFault(fault, math.inf) if fault in BUS_FAULTS and not on_datagrams else None, seed, log_dir,
                      monitor_config, rate_hz, bus_monitor, ft_tip_path_m, ft_backend,
                      DatagramFault(fault, math.inf) if on_datagrams and fault is not None else None, utensil_backend,
-                     device_process)
+                     device_process, dynamixel_worker)
     try:
         lim = robot.limits
         executor = PlanExecutor(trajectory, phase_specs(plan, trajectory), lim.acceleration, lim.jerk, cfg.period_s)

@@ -30,9 +30,12 @@ class UtensilStatus:
 
 class UtensilLink(Protocol):
     """What the streamer and the stop monitor use of a utensil driver, whatever its link
-    (:class:`UtensilClient` on CAN, :class:`hw_bridge.dxl_utensil.DynamixelUtensil` on serial)."""
+    (:class:`UtensilClient` on CAN, :class:`hw_bridge.dxl_utensil.DynamixelUtensil` on serial,
+    :class:`hw_bridge.dxl_process.DynamixelUtensilProcess` on serial from a process of its own)."""
 
-    error: str | None
+    @property
+    def error(self) -> str | None:
+        """A sticky link error (a bad frame, a corrupt packet, a vanished port), or None."""
 
     def status(self) -> UtensilStatus: ...
 

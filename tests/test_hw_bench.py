@@ -24,19 +24,23 @@ def test_bench_short_run_reports_jitter_misses_and_stop_latency(capsys):
         assert all(r["stage_p99_us"][s] >= r["stage_p50_us"][s] >= 0 for s in stages)
     # the trials are real time at 1 kHz: a loaded machine may end both of two in an overrun before
     # the spike; the figures are the bench's, the test checks each trial is a figure or a reason
-    for key, ft in (("stop_latency", "ati_can"), ("stop_latency_netft", "netft")):
+    for key, ft, ut in (("stop_latency", "ati_can", "odrive"), ("stop_latency_netft", "netft", "odrive"),
+                        ("stop_latency_flair", "netft", "dynamixel")):
         lat = out[key]
-        assert lat["ft"] == ft and lat["trials"] == 2 and lat["measured"] + len(lat["unmeasured"]) == 2
+        assert lat["ft"] == ft and lat["utensil"] == ut and lat["trials"] == 2 and lat["measured"] + len(lat["unmeasured"]) == 2
         assert set(lat["unmeasured"]) <= {"overrun", "ft_stale", "arm_fault"}, lat["unmeasured"]
         assert lat["measured"] == 0 or lat["stop_latency_p50_ms"] > 0
     assert "cores" in out["machine"] and isinstance(out["meets_targets"], bool)
     assert out["devices"] == "process" and out["pinned"] == "unpinned" and not out["busy_core"]
     assert [r["devices"] for r in out["streaming"]] == ["process"] * 5  # the Dynamixel servos too, behind a pty
+    # and the Dynamixel utensil's worker in a process of its own
+    assert out["dynamixel_worker"] == "process" and [r["dynamixel_worker"] for r in out["streaming"]] == [None] * 4 + ["process"]
 
 
 def test_bench_repeats_report_every_run_and_the_spread(capsys):
-    assert main(["--seconds", "0.2", "--trials", "1", "--repeats", "2", "--json"]) == 0
+    assert main(["--seconds", "0.2", "--trials", "1", "--repeats", "2", "--json", "--dynamixel-worker", "thread"]) == 0
     out = json.loads(capsys.readouterr().out)
+    assert out["streaming"][-1]["dynamixel_worker"] == "thread" and out["stop_latency_flair"]["utensil"] == "dynamixel"
     assert len(out["repeats"]) == 2 and [r["repeat"] for r in out["repeats"][1]] == [1] * 5
     assert all(len(sp["jitter_p99_us"]) == 2 and sp["jitter_p99_us"] == sorted(sp["jitter_p99_us"]) for sp in out["spread"])
     with pytest.raises(SystemExit):
@@ -48,7 +52,7 @@ def test_bench_table(capsys):
     text = capsys.readouterr().out
     assert "jitter p50" in text and "stop latency" in text and "targets (issue 17):" in text
     assert " yes " in text and " no " in text  # the log column
-    assert " netft " in text and "stop latency, Net F/T" in text
+    assert " netft " in text and "stop latency, Net F/T" in text and "stop latency, Net F/T and Dynamixel utensil (process worker)" in text
     assert " process " in text and " dynamixel " in text  # the devices column: every row in the device process
 
 

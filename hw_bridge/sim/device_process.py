@@ -10,14 +10,13 @@ cable), the Net F/T over its own UDP socket, the arm over :class:`~hw_bridge.arm
 adapter). A pipe carries what no cable does: the ports at start, the injected device faults,
 and the end.
 
-The child comes from a fork server that has imported the simulators once, so starting one costs
-a fork and loading the robot's model, not a new interpreter. As with any multiprocessing child,
-it imports the main module: a script that runs a real-time HIL must guard its entry point with
-``if __name__ == "__main__":``.
+The child comes from a fork server (:mod:`hw_bridge.child_process`) that has imported the
+simulators once, so starting one costs a fork and loading the robot's model, not a new
+interpreter. As with any multiprocessing child, it imports the main module: a script that runs a
+real-time HIL must guard its entry point with ``if __name__ == "__main__":``.
 """
 from __future__ import annotations
 
-import multiprocessing
 import os
 import socket
 import threading
@@ -27,6 +26,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from ..backends import FtBackend, UtensilBackend
+from ..child_process import forkserver_context
 from ..errors import HwBridgeError
 
 #: Modules the fork server imports once, so each device process starts warm.
@@ -186,17 +186,6 @@ def _serve(spec: DeviceSpec, conn) -> None:
                           "utensil_setpoints": [getattr(a, "setpoints", None) for a in axes]}))
 
 
-_CTX: multiprocessing.context.ForkServerContext | None = None
-
-
-def _context() -> multiprocessing.context.ForkServerContext:
-    global _CTX
-    if _CTX is None:
-        _CTX = multiprocessing.get_context("forkserver")
-        _CTX.set_forkserver_preload(PRELOAD)
-    return _CTX
-
-
 class DeviceProcess:
     """The parent's handle: starts the child and waits for its ports.
 
@@ -209,7 +198,7 @@ class DeviceProcess:
     """
 
     def __init__(self, spec: DeviceSpec, start_timeout_s: float = 30.0):
-        ctx = _context()
+        ctx = forkserver_context(PRELOAD)
         self._conn, child = ctx.Pipe()
         self.process = ctx.Process(target=_serve, args=(spec, child), name="hil-devices", daemon=True)
         self.process.start()
