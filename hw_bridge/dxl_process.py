@@ -87,7 +87,7 @@ def _read_locked(block: Any, n: int, tries: int = 1000) -> list[float] | None:
 
 def _serve(port_name: str, options: dict, readings, setpoint, err_text, estop, stop, conn) -> None:
     """The child: open the port, arm on command, then write-and-read every period until told to stop."""
-    from .dxl_utensil import _PORT_ERRORS, DynamixelUtensil, open_port
+    from .dxl_utensil import PORT_ERRORS, DynamixelUtensil, open_port
 
     try:
         u = DynamixelUtensil(open_port(port_name), MonotonicClock(), worker=False, **options)
@@ -137,7 +137,7 @@ def _serve(port_name: str, options: dict, readings, setpoint, err_text, estop, s
                     u.set_position(np.asarray(vals[:2]), np.asarray(vals[2:]))
             try:
                 u.step()
-            except _PORT_ERRORS as e:  # the adapter unplugged, the port gone
+            except PORT_ERRORS as e:  # the adapter unplugged, the port gone
                 if u.error is None:
                     u.error = f"Dynamixel: serial port {port_name} failed: {e}"
                 publish()

@@ -197,7 +197,7 @@ class DynamixelUtensil:
         while not self._stop.is_set():
             try:
                 self.step()
-            except _PORT_ERRORS as e:  # the adapter unplugged, the port gone
+            except PORT_ERRORS as e:  # the adapter unplugged, the port gone
                 with self._lock:
                     if self.error is None:
                         self.error = f"Dynamixel: serial port {self.port.getPortName()} failed: {e}"
@@ -342,9 +342,9 @@ class DynamixelUtensil:
 try:
     import termios as _termios
 
-    _PORT_ERRORS: tuple[type[BaseException], ...] = (OSError, _termios.error)
+    PORT_ERRORS: tuple[type[BaseException], ...] = (OSError, _termios.error)
 except ImportError:  # pragma: no cover - not POSIX
-    _PORT_ERRORS = (OSError,)
+    PORT_ERRORS = (OSError,)
 
 #: How long one read of the servos' port waits for the bytes it asks for, s (pyserial's timeout;
 #: the SDK's own packet timeout still decides when a reply is late).
