@@ -38,7 +38,6 @@ import numpy as np
 from .child_process import forkserver_context
 from .clock import Clock, MonotonicClock
 from .errors import BackendUnavailable, ConfigError, HwBridgeError, ReplyTimeout
-from .odrive import AxisState
 from .utensil import UtensilStatus
 
 #: Layout of the readings block (doubles): the sequence number, then these fields.
@@ -241,12 +240,7 @@ class DynamixelUtensilProcess:
                              int(f[_FAILED - 1]), int(f[_STALE - 1]))
 
     def status(self) -> UtensilStatus:
-        f = self._fields()
-        now = self.clock.now()
-        ages = tuple(math.inf if math.isnan(f[i - 1]) else now - f[i - 1] for i in _OK_T)
-        states = tuple(int(AxisState.CLOSED_LOOP_CONTROL if f[i - 1] else AxisState.IDLE) for i in _TORQUE)
-        return UtensilStatus((ages[0], ages[1]), (int(f[_HW[0] - 1]), int(f[_HW[1] - 1])), (states[0], states[1]),
-                             (f[_POS[0] - 1], f[_POS[1] - 1]))
+        return self.readings().status(self.clock.now())
 
     @property
     def error(self) -> str | None:

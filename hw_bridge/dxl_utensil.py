@@ -58,6 +58,13 @@ class ServoReadings:
     failed_reads: int
     stale_replies: int
 
+    def status(self, now_s: float) -> UtensilStatus:
+        """What the stop monitor reads of these at clock time ``now_s``: each servo's age since its
+        last good read (inf before the first), hardware error, torque as an axis state, position."""
+        ages = tuple(math.inf if t is None else now_s - t for t in self.ok_t_s)
+        states = tuple(int(AxisState.CLOSED_LOOP_CONTROL if on else AxisState.IDLE) for on in self.torque_on)
+        return UtensilStatus((ages[0], ages[1]), self.hardware_error, (states[0], states[1]), self.pos_rad)
+
 
 #: The worker's write-and-read period, s: the control cycle of ROBOTIS's own Dynamixel framework
 #: (``control_cycle = 8`` ms in its Protocol 2.0 managers' robot files). Each cycle is a sync write
@@ -306,12 +313,7 @@ class DynamixelUtensil:
                                  self.failed_reads, self.stale_replies)
 
     def status(self) -> UtensilStatus:
-        now = self.clock.now()
-        with self._lock:
-            ages = tuple(math.inf if t is None else now - t for t in self._ok_t)
-            states = tuple(int(AxisState.CLOSED_LOOP_CONTROL if on else AxisState.IDLE) for on in self._torque)
-            return UtensilStatus((ages[0], ages[1]), (self._hw[0], self._hw[1]), (states[0], states[1]),
-                                 (self._pos[0], self._pos[1]))
+        return self.readings().status(self.clock.now())
 
     def set_position(self, q_rad: np.ndarray, qd_rad_s: np.ndarray) -> None:
         """Pitch and roll setpoints (2,) rad with velocity feed-forward (2,) rad/s."""
