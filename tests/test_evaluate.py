@@ -109,3 +109,49 @@ def test_an_interrupted_evaluation_keeps_the_plates_it_finished(tmp_path, monkey
 
 def test_evaluate_bad_plates_exit_2(tmp_path):
     assert main(["evaluate", "--plates", "dinner", "--out", str(tmp_path)]) == 2
+
+
+_STOPPABLE_RUN = """
+import signal, sys, time
+signal.signal(signal.SIGINT, signal.default_int_handler)  # as in a terminal (a test runner may ignore it)
+from repeat_feeding import pipeline
+from repeat_feeding.cli import main
+real_run_plate = pipeline.run_plate
+calls = []
+
+def run_plate(*a, **k):
+    calls.append(1)
+    if len(calls) > 1:  # the second plate "simulates" until the signal comes
+        print("SIMULATING", flush=True)
+        time.sleep(120)
+    return real_run_plate(*a, **k)
+
+pipeline.simulate_candidates = lambda *a, **k: []
+pipeline.run_plate = run_plate
+sys.exit(main(["evaluate", "--plates", "plate_01,plate_02,plate_03", "--arch", "cpu", "--out", sys.argv[1]]))
+"""
+
+
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_a_signal_mid_plate_stops_the_run_and_keeps_the_finished_plates(tmp_path, sig):
+    import signal
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-c", _STOPPABLE_RUN, str(tmp_path)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        lines = []  # Taichi's banner may come first
+        while "SIMULATING" not in lines and len(lines) < 20:
+            lines.append(proc.stdout.readline().strip())
+        assert "SIMULATING" in lines, lines
+        proc.send_signal(getattr(signal, sig))
+        _, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, err
+    assert "interrupted: the plates finished so far are in" in err
+    rows = list(csv.DictReader(open(tmp_path / "evaluation_items.csv")))
+    assert rows and {r["plate"] for r in rows} == {"plate_01"}
+    plates = list(csv.DictReader(open(tmp_path / "evaluation_plates.csv")))
+    assert [p["plate"] for p in plates] == ["plate_01"]

@@ -2,7 +2,11 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
+import signal
 import sys
+import threading
+from collections.abc import Iterator
 from pathlib import Path
 
 from ..cli import UsageError
@@ -20,7 +24,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                                    "run keeps what it did), and evaluation_plates.csv (per plate: status, "
                                    "error, time) into --out. A rerun with the same --out skips the plates it "
                                    "finished and tries the failed ones again; a failing plate is recorded, not "
-                                   "fatal. The intervals are 95 %% over plates (bootstrap). All fifteen fixed "
+                                   "fatal; Ctrl-C or SIGTERM stops the run at once, exit status 130, keeping the plates finished. "
+                                   "The intervals are 95 %% over plates (bootstrap). All fifteen fixed "
                                    "plates take ~37 min on two CPU cores.")
     p.add_argument("--plates", default="all",
                    help="'all' (the fifteen fixed plates, default), a comma-separated list (plate_01 ... plate_15), "
@@ -108,7 +113,8 @@ def run(args) -> int:
         bar.update(1)
 
     try:
-        summary = run_evaluation(out, plates, cfg, outcomes, on_outcome=step)
+        with _terminate_as_interrupt():
+            summary = run_evaluation(out, plates, cfg, outcomes, on_outcome=step)
     except OutDirError as e:
         raise UsageError(str(e)) from None
     except ExecutorUnavailable as e:
@@ -140,3 +146,22 @@ def run(args) -> int:
             print(f"  items {kind} by steps: " + ", ".join(f"{k} ({v})" for k, v in ch.why[kind].items()))
     print(f"wrote {out / SCORES_FILE}, {out / CHART_FILE}, {out / ITEMS_FILE}, {out / PLATES_FILE}")
     return 0 if not summary.failures else 1
+
+
+def _raise_interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt(f"signal {signal.Signals(signum).name}")
+
+
+@contextlib.contextmanager
+def _terminate_as_interrupt() -> Iterator[None]:
+    """SIGTERM (a scheduler's or `kill`'s stop) ends the run as Ctrl-C does: the plates finished
+    are on disk, Ray's pending tasks are cancelled, the exit status is 130. Python's default for
+    SIGTERM would end the process without running any of that."""
+    if threading.current_thread() is not threading.main_thread():  # signals reach the main thread only
+        yield
+        return
+    before = signal.signal(signal.SIGTERM, _raise_interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, before)
