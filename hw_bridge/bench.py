@@ -20,7 +20,8 @@ over a UDP bus between the processes) or as threads of the bridge's process (``-
 thread``). Every row also says where a cycle's time goes (F/T request and reply, decision,
 setpoints, records, heartbeat). The report names the load average at the start, the scheduler
 (``--rt-priority P`` for SCHED_FIFO, which needs CAP_SYS_NICE or root) and the pinning
-(``--pin-cpu N``; or ``taskset -c N python -m hw_bridge.bench``); ``--busy-core`` keeps one core
+(``--pin-cpu N``; or ``taskset -c N python -m hw_bridge.bench``) and where the bridge's child
+processes run (``--device-cpus``, ``--device-nice``); ``--busy-core`` keeps one core
 busy with another process meanwhile. Each row reports the share of CPU time the hypervisor
 stole meanwhile (/proc/stat): on a virtual machine a row with steal time measured the host, not
 the bridge. The targets are judged over the repeats (see :func:`judge`).
@@ -37,6 +38,8 @@ import sys
 import numpy as np
 
 from .backends import DynamixelWorker, FtBackend, UtensilBackend
+from .child_process import ChildPlacement, parse_cpus
+from .errors import ConfigError
 from .hil import prepare, run_once
 from .sim.wrench import no_wrench
 from .streamer import Stage
@@ -98,7 +101,8 @@ def steal_pct(before: list[int] | None, after: list[int] | None) -> float | None
 
 def _stream(robot, plan, traj, rate_hz: float, seconds: float, log: bool = False,
             ft: FtBackend = FtBackend.ATI_CAN, utensil: UtensilBackend = UtensilBackend.ODRIVE,
-            devices: str = "process", dxl_worker: DynamixelWorker = DynamixelWorker.PROCESS) -> dict:
+            devices: str = "process", dxl_worker: DynamixelWorker = DynamixelWorker.PROCESS,
+            placement: ChildPlacement = ChildPlacement()) -> dict:
     import tempfile
 
     in_process = devices == "thread"
@@ -107,7 +111,7 @@ def _stream(robot, plan, traj, rate_hz: float, seconds: float, log: bool = False
         run = run_once(robot, plan, traj, rate_hz=rate_hz, realtime=True, max_duration_s=seconds,
                        hold_after_s=seconds, bus_monitor=False, log_dir=f"{tmp}/session" if log else None,
                        ft_backend=ft, utensil_backend=utensil, device_process=not in_process,
-                       dynamixel_worker=dxl_worker)
+                       dynamixel_worker=dxl_worker, child_placement=placement)
     steal = steal_pct(cpu0, cpu_times())
     r = run.result
     return {"rate_hz": rate_hz, "ft": ft.value, "utensil": utensil.value, "session_log": log, "steal_pct": steal,
@@ -125,7 +129,7 @@ def _stream(robot, plan, traj, rate_hz: float, seconds: float, log: bool = False
 
 def _latency(robot, plan, traj, trials: int, seed: int, ft: FtBackend = FtBackend.ATI_CAN,
              devices: str = "process", utensil: UtensilBackend = UtensilBackend.ODRIVE,
-             dxl_worker: DynamixelWorker = DynamixelWorker.PROCESS) -> dict:
+             dxl_worker: DynamixelWorker = DynamixelWorker.PROCESS, placement: ChildPlacement = ChildPlacement()) -> dict:
     rng = np.random.default_rng(seed)
     zero = no_wrench  # no contact needed: the spike is the load
     lat = []
@@ -133,7 +137,8 @@ def _latency(robot, plan, traj, trials: int, seed: int, ft: FtBackend = FtBacken
     for _ in range(trials):
         run = run_once(robot, plan, traj, fault="force_spike", fault_at_s=float(rng.uniform(0.03, 0.08)),
                        rate_hz=1000.0, realtime=True, ft_source=zero, max_duration_s=0.3, ft_backend=ft,
-                       device_process=devices == "process", utensil_backend=utensil, dynamixel_worker=dxl_worker)
+                       device_process=devices == "process", utensil_backend=utensil, dynamixel_worker=dxl_worker,
+                       child_placement=placement)
         if run.stop_latency_ms is not None:
             lat.append(run.stop_latency_ms)
         else:
@@ -169,7 +174,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rt-priority", type=int, default=0, metavar="P",
                     help="run under SCHED_FIFO priority P (1..99; its threads inherit it); 0 = the normal scheduler")
     ap.add_argument("--pin-cpu", type=int, default=None, metavar="CPU",
-                    help="pin the bridge's process to this CPU (the device process keeps every CPU); default: unpinned")
+                    help="pin the bridge's process to this CPU (its child processes keep every CPU unless --device-cpus); "
+                         "default: unpinned")
     ap.add_argument("--devices", choices=("process", "thread"), default="process",
                     help="where the simulated devices run: their own process (default; as real devices, they do "
                          "not share the bridge's interpreter) or threads of the bridge's process (as before issue "
@@ -177,12 +183,22 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--dynamixel-worker", choices=[w.value for w in DynamixelWorker], default="process",
                     help="where the Dynamixel utensil's write-and-read cycle runs in the FLAIR rows: a process "
                          "of its own (default) or a thread of the bridge's process (as before)")
+    ap.add_argument("--device-cpus", metavar="LIST",
+                    help="CPUs of the bridge's child processes (simulated devices, Dynamixel worker), e.g. 0 or 0-1; "
+                         "with --pin-cpu, the other core keeps them off the bridge's (default: every CPU)")
+    ap.add_argument("--device-nice", type=int, default=0, metavar="N",
+                    help="niceness of the bridge's child processes, 0..19: above 0 they yield the CPU to the bridge "
+                         "(default 0)")
     ap.add_argument("--busy-core", action="store_true",
                     help="keep one core busy with another process (a spinning loop) while streaming")
     ap.add_argument("--json", action="store_true", help="print JSON instead of the table")
     a = ap.parse_args(argv)
     if a.repeats < 1:
         ap.error(f"--repeats {a.repeats}: must be >= 1")
+    try:
+        placement = ChildPlacement(parse_cpus(a.device_cpus) if a.device_cpus else None, a.device_nice)
+    except ConfigError as e:
+        ap.error(f"--device-cpus/--device-nice: {e}")
     sched = "SCHED_OTHER"
     if a.rt_priority:
         try:
@@ -213,19 +229,19 @@ def main(argv: list[str] | None = None) -> int:
     hog = _start_busy_core() if a.busy_core else None
     try:
         for i in range(a.repeats):
-            rows = [_stream(robot, plan, traj, 1000.0, a.seconds, devices=dev),
-                    _stream(robot, plan, traj, 500.0, a.seconds, devices=dev),
-                    _stream(robot, plan, traj, 500.0, a.seconds, log=True, devices=dev),
-                    _stream(robot, plan, traj, 500.0, a.seconds, ft=FtBackend.NETFT, devices=dev),
+            rows = [_stream(robot, plan, traj, 1000.0, a.seconds, devices=dev, placement=placement),
+                    _stream(robot, plan, traj, 500.0, a.seconds, devices=dev, placement=placement),
+                    _stream(robot, plan, traj, 500.0, a.seconds, log=True, devices=dev, placement=placement),
+                    _stream(robot, plan, traj, 500.0, a.seconds, ft=FtBackend.NETFT, devices=dev, placement=placement),
                     _stream(robot, plan, traj, 500.0, a.seconds, ft=FtBackend.NETFT, utensil=UtensilBackend.DYNAMIXEL,
-                            devices=dev, dxl_worker=dxl)]
+                            devices=dev, dxl_worker=dxl, placement=placement)]
             for r in rows:
                 r["repeat"] = i
             repeats.append(rows)
-        lat = _latency(robot, plan, traj, a.trials, a.seed, devices=dev)
-        lat_netft = _latency(robot, plan, traj, a.trials, a.seed, ft=FtBackend.NETFT, devices=dev)
+        lat = _latency(robot, plan, traj, a.trials, a.seed, devices=dev, placement=placement)
+        lat_netft = _latency(robot, plan, traj, a.trials, a.seed, ft=FtBackend.NETFT, devices=dev, placement=placement)
         lat_flair = _latency(robot, plan, traj, a.trials, a.seed, ft=FtBackend.NETFT, devices=dev,
-                             utensil=UtensilBackend.DYNAMIXEL, dxl_worker=dxl)
+                             utensil=UtensilBackend.DYNAMIXEL, dxl_worker=dxl, placement=placement)
     finally:
         if hog is not None:
             hog.kill()
@@ -239,6 +255,7 @@ def main(argv: list[str] | None = None) -> int:
     out = {"machine": f"{platform.machine()}, {os.cpu_count()} cores, {platform.python_implementation()} "
                       f"{platform.python_version()}, load avg {os.getloadavg()[0]:.1f} at start",
            "scheduler": sched, "pinned": pinned, "devices": dev, "busy_core": a.busy_core,
+           "device_cpus": list(placement.cpus) if placement.cpus is not None else "all", "device_nice": placement.nice,
            "streaming": rows, "repeats": repeats, "spread": spread,
            "dynamixel_worker": dxl.value,
            "stop_latency": lat, "stop_latency_netft": lat_netft, "stop_latency_flair": lat_flair,
@@ -249,7 +266,8 @@ def main(argv: list[str] | None = None) -> int:
     if a.json:
         print(json.dumps(out, indent=1))
         return 0
-    print(f"hw_bridge benchmark on {out['machine']}, {sched}, {pinned}, devices in {dev}s, "
+    print(f"hw_bridge benchmark on {out['machine']}, {sched}, {pinned}, devices in {dev}s "
+          f"(CPUs {out['device_cpus']}, nice {placement.nice}), "
           f"Dynamixel worker in a {dxl.value}"
           f"{', one core kept busy' if a.busy_core else ''} ({a.robot}, {a.skill}, simulated devices, virtual CAN)")
     print(f"{'rate':>8} {'F/T':>7} {'utensil':>9} {'devices':>8} {'log':>4} {'cycles':>7} {'jitter p50':>11} {'p99':>9} {'max':>9} "

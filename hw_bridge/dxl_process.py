@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from .child_process import forkserver_context
+from .child_process import ChildPlacement, forkserver_context
 from .clock import Clock, MonotonicClock
 from .errors import BackendUnavailable, ConfigError, HwBridgeError, ReplyTimeout
 from .utensil import UtensilStatus
@@ -84,11 +84,13 @@ def _read_locked(block: Any, n: int, tries: int = 1000) -> list[float] | None:
     return None
 
 
-def _serve(port_name: str, options: dict, readings, setpoint, err_text, estop, stop, conn) -> None:
+def _serve(port_name: str, options: dict, readings, setpoint, err_text, estop, stop, conn,
+           placement: ChildPlacement) -> None:
     """The child: open the port, arm on command, then write-and-read every period until told to stop."""
     from .dxl_utensil import PORT_ERRORS, DynamixelUtensil, open_port
 
     try:
+        placement.apply()
         u = DynamixelUtensil(open_port(port_name), MonotonicClock(), worker=False, **options)
     except BaseException as e:  # the parent raises it
         conn.send(("error", type(e).__name__, str(e)))
@@ -162,6 +164,7 @@ class DynamixelUtensilProcess:
         port_name: the servos' serial device (e.g. /dev/ttyUSB0, or a simulator's pseudo-terminal).
         clock: the bridge clock; a :class:`~hw_bridge.clock.MonotonicClock`.
         start_timeout_s: how long to wait for the child to open the port, s.
+        placement: the child's CPUs and niceness (default: every CPU, nice 0).
         **options: :class:`~hw_bridge.dxl_utensil.DynamixelUtensil` keyword arguments (ids, gain,
             period_s, mode, position_limits_rad).
 
@@ -172,7 +175,8 @@ class DynamixelUtensilProcess:
         WorkerProcessError: the child did not start within ``start_timeout_s``.
     """
 
-    def __init__(self, port_name: str, clock: Clock, start_timeout_s: float = 10.0, **options):
+    def __init__(self, port_name: str, clock: Clock, start_timeout_s: float = 10.0,
+                 placement: ChildPlacement = ChildPlacement(), **options):
         if not isinstance(clock, MonotonicClock):
             raise ConfigError(f"DynamixelUtensilProcess needs a MonotonicClock (its child reads time.monotonic), "
                               f"not {type(clock).__name__}; on a stepped clock use DynamixelUtensil")
@@ -187,7 +191,7 @@ class DynamixelUtensilProcess:
         self._conn, child = ctx.Pipe()
         self.process = ctx.Process(target=_serve, name="dynamixel-utensil",
                                    args=(self.port_name, options, self._readings, self._setpoint, self._err_text,
-                                         self._estop, self._stop, child), daemon=True)
+                                         self._estop, self._stop, child, placement), daemon=True)
         self.process.start()
         child.close()
         self._error: str | None = None

@@ -17,6 +17,7 @@ from .arm.udp_arm import UdpArm
 from .ati import AtiIds, nano25_like_calibration
 from .backends import DynamixelWorker, FtBackend, UtensilBackend
 from .bridge import BusEndpoint
+from .child_process import ChildPlacement
 from .clock import MonotonicClock, SimClock
 from .dxl_process import DynamixelUtensilProcess
 from .dxl_utensil import DynamixelUtensil, dynamixel_options, open_port
@@ -78,6 +79,8 @@ class HilWorld:
         dynamixel_worker: with the Dynamixel utensil and the devices in their own process, where
             the utensil's write-and-read cycle runs: a process of its own (default,
             :class:`~hw_bridge.dxl_process.DynamixelUtensilProcess`) or a thread of the bridge's.
+        child_placement: the CPUs and niceness of the bridge's child processes (the device
+            process, the Dynamixel worker); default every CPU, nice 0.
     """
 
     def __init__(self, robot, plan, trajectory, clock, ft_source="mujoco", wall_at_m: float | None = None,
@@ -85,7 +88,8 @@ class HilWorld:
                  monitor_config: MonitorConfig = MonitorConfig(), rate_hz: float = 500.0, bus_monitor: bool = True,
                  ft_tip_path_m: np.ndarray | None = None, ft_backend: FtBackend = FtBackend.ATI_CAN,
                  datagram_fault: DatagramFault | None = None, utensil_backend: UtensilBackend = UtensilBackend.ODRIVE,
-                 device_process: bool | None = None, dynamixel_worker: DynamixelWorker = DynamixelWorker.PROCESS):
+                 device_process: bool | None = None, dynamixel_worker: DynamixelWorker = DynamixelWorker.PROCESS,
+                 child_placement: ChildPlacement = ChildPlacement()):
         self.ft_backend = FtBackend(ft_backend)
         self.dynamixel_worker = DynamixelWorker(dynamixel_worker)
         self.utensil_backend = UtensilBackend(utensil_backend)
@@ -118,7 +122,8 @@ class HilWorld:
             self.bridge_bus = FaultyBus(inner, clock, bus_fault)
             peers = (inner.port,) + ((self.monitor_bus.port,) if self.monitor_bus is not None else ())
             self.devices = DeviceProcess(DeviceSpec(robot.name, plan, tuple(float(v) for v in q0), ft_source, wall_at_m,
-                                                    ft_tip_path_m, self.ft_backend, seed, peers, self.utensil_backend))
+                                                    ft_tip_path_m, self.ft_backend, seed, peers, self.utensil_backend,
+                                                    child_placement))
             inner.add_peer(self.devices.bus_port)
             self.arm = UdpArm(n_arm, self.devices.arm_port)
             self.axis_heartbeat_period_s = self.devices.heartbeat_period_s
@@ -150,7 +155,8 @@ class HilWorld:
         if self.utensil_backend is UtensilBackend.DYNAMIXEL and self.devices is not None:
             assert self.devices.dynamixel_port is not None  # the child made the servos' pty
             if self.dynamixel_worker is DynamixelWorker.PROCESS:
-                self.utensil = DynamixelUtensilProcess(self.devices.dynamixel_port, clock, **dynamixel_options(self.robot))
+                self.utensil = DynamixelUtensilProcess(self.devices.dynamixel_port, clock, placement=child_placement,
+                                                       **dynamixel_options(self.robot))
             else:
                 self.utensil = DynamixelUtensil(open_port(self.devices.dynamixel_port), clock, worker=True,
                                                 **dynamixel_options(self.robot))
@@ -359,7 +365,8 @@ def run_once(robot, plan, trajectory, *, fault: str | None = None, fault_at_s: f
              hold_after_s: float = 0.0, fault_force_n: float = 40.0, bus_monitor: bool = True,
              ft_tip_path_m: np.ndarray | None = None, ft_backend: FtBackend = FtBackend.ATI_CAN,
              utensil_backend: UtensilBackend = UtensilBackend.ODRIVE, device_process: bool | None = None,
-             dynamixel_worker: DynamixelWorker = DynamixelWorker.PROCESS) -> HilRun:
+             dynamixel_worker: DynamixelWorker = DynamixelWorker.PROCESS,
+             child_placement: ChildPlacement = ChildPlacement()) -> HilRun:
     """Run the plan once through the bridge against the simulated devices, optionally with one
     fault starting ``fault_at_s`` after streaming starts. ``ft_source``, ``wall_at_m`` and
     ``ft_tip_path_m``: the F/T simulator's wrench source (see :class:`HilWorld`); ``ft_backend``:
@@ -367,7 +374,8 @@ def run_once(robot, plan, trajectory, *, fault: str | None = None, fault_at_s: f
     delay, duplicate, corrupt, reorder) act on its datagrams; notifier_death stays on the CAN bus
     (the utensil's). ``device_process``: the simulated devices in a process of their own (default:
     in real time with the ODrive utensil; see :class:`HilWorld`); ``dynamixel_worker``: where the
-    Dynamixel utensil's cycle runs (see :class:`HilWorld`)."""
+    Dynamixel utensil's cycle runs and ``child_placement`` the CPUs and niceness of the bridge's
+    child processes (see :class:`HilWorld`)."""
     ft_backend = FtBackend(ft_backend)
     clock = MonotonicClock() if realtime else SimClock()
     cfg = StreamConfig(rate_hz=rate_hz, max_duration_s=max_duration_s, hold_after_s=hold_after_s)
@@ -376,7 +384,7 @@ def run_once(robot, plan, trajectory, *, fault: str | None = None, fault_at_s: f
                      BusFault(fault, math.inf) if fault in BUS_FAULTS and not on_datagrams else None, seed, log_dir,
                      monitor_config, rate_hz, bus_monitor, ft_tip_path_m, ft_backend,
                      DatagramFault(fault, math.inf) if on_datagrams and fault is not None else None, utensil_backend,
-                     device_process, dynamixel_worker)
+                     device_process, dynamixel_worker, child_placement)
     try:
         lim = robot.limits
         executor = PlanExecutor(trajectory, phase_specs(plan, trajectory), lim.acceleration, lim.jerk, cfg.period_s)

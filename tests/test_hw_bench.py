@@ -73,6 +73,17 @@ def test_bench_in_threads_with_a_busy_core_and_pinned(capsys):
         main(["--pin-cpu", "999"])
 
 
+def test_bench_places_the_child_processes(capsys):
+    assert main(["--seconds", "0.2", "--trials", "1", "--device-cpus", "0", "--device-nice", "2", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["device_cpus"] == [0] and out["device_nice"] == 2
+    assert all(r["cycles"] > 0 for r in out["streaming"])
+    for bad in (["--device-cpus", "999"], ["--device-cpus", "zero"], ["--device-nice", "-3"]):
+        with pytest.raises(SystemExit):
+            main(bad)
+    assert "--device-cpus" in capsys.readouterr().err
+
+
 def test_targets_are_judged_over_the_repeats():
     from hw_bridge.bench import judge
 

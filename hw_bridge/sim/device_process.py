@@ -17,7 +17,6 @@ real-time HIL must guard its entry point with ``if __name__ == "__main__":``.
 """
 from __future__ import annotations
 
-import os
 import socket
 import threading
 from dataclasses import dataclass
@@ -26,7 +25,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from ..backends import FtBackend, UtensilBackend
-from ..child_process import forkserver_context
+from ..child_process import ChildPlacement, forkserver_context
 from ..errors import HwBridgeError
 
 #: Modules the fork server imports once, so each device process starts warm.
@@ -46,7 +45,8 @@ class DeviceSpec:
     must be picklable, e.g. :func:`~hw_bridge.sim.wrench.no_wrench`); ft_backend: ATI CAN board or
     Net F/T box; seed: the F/T noise; peers: the bridge-side UDP bus ports that get every frame;
     utensil_backend: two ODrive axes on the bus, or FLAIR's two Dynamixel servos behind a
-    pseudo-terminal (:class:`~hw_bridge.sim.dynamixel.PtyServos`)."""
+    pseudo-terminal (:class:`~hw_bridge.sim.dynamixel.PtyServos`); placement: the child's CPUs and
+    niceness (default every CPU, nice 0)."""
 
     robot_name: str
     plan: object
@@ -58,6 +58,7 @@ class DeviceSpec:
     seed: int
     peers: tuple
     utensil_backend: UtensilBackend = UtensilBackend.ODRIVE
+    placement: ChildPlacement = ChildPlacement()
 
 
 class _ArmServer:
@@ -133,8 +134,7 @@ def _serve(spec: DeviceSpec, conn) -> None:
 
     pty = None
     try:
-        # a bridge pinned to a CPU (the bench's --pin-cpu) leaves the devices every CPU
-        os.sched_setaffinity(0, range(os.cpu_count() or 1))
+        spec.placement.apply()
         clock = MonotonicClock()
         robot = robots.load(spec.robot_name)
         q0 = np.asarray(spec.q0, float)
