@@ -81,6 +81,9 @@ class Decision:
         candidates: simulated candidates (empty when direct acquisition was good enough).
         dropped: (skill, reason) pairs for options rejected by validation.
         simulated: whether Real2Sim ran for this item.
+        baseline: predicted success of the baseline, direct acquisition with the best skill
+            that validates on the robot (0 when none does); None for a decision not made by
+            :func:`decide` (see :attr:`baseline_success`).
     """
 
     direct: np.ndarray
@@ -89,10 +92,19 @@ class Decision:
     dropped: tuple[tuple[str, str], ...] = ()
     simulated: bool = False
     notes: tuple[str, ...] = field(default_factory=tuple)
+    baseline: float | None = None
 
     @property
     def success_before(self) -> float:
+        """The best predicted success of direct acquisition, feasible on the robot or not."""
         return float(np.max(self.direct))
+
+    @property
+    def baseline_success(self) -> float:
+        """What the baseline (no pre-acquisition) is scored with: its best skill that validates
+        on the robot, as REPeat's own steps must; :attr:`success_before` when that was not
+        checked. A skill the robot cannot run scores for neither."""
+        return self.success_before if self.baseline is None else self.baseline
 
     @property
     def success_after(self) -> float:
@@ -135,10 +147,12 @@ def decide(
         return None
 
     best_direct = float(np.max(direct))
-    if best_direct >= threshold:
-        acq = first_feasible_acquisition(direct, None)
-        if acq is not None:
-            return Decision(direct, (Step(acq[0], SkillKind.ACQUISITION, acq[1]),), dropped=tuple(dropped))
+    # The baseline, and the fallback below: acquire directly with the best skill the robot can run.
+    base = first_feasible_acquisition(direct, None)
+    baseline = base[1] if base is not None else 0.0
+    if best_direct >= threshold and base is not None:
+        return Decision(direct, (Step(base[0], SkillKind.ACQUISITION, base[1]),), dropped=tuple(dropped),
+                        baseline=baseline)
 
     sims = tuple(simulate(list(candidates)))
     # Candidates by predicted outcome, best first; only those that beat direct acquisition.
@@ -155,12 +169,11 @@ def decide(
             continue
         steps: tuple[Step, ...] = (Step(c.action, SkillKind.PRE_ACQUISITION, c.best, repeat_if_not_improved=True),
                  Step(acq[0], SkillKind.ACQUISITION, acq[1]))
-        return Decision(direct, steps, sims, tuple(dropped), simulated=True)
+        return Decision(direct, steps, sims, tuple(dropped), simulated=True, baseline=baseline)
     # No pre-acquisition helps (or none is feasible): acquire directly with the best option.
-    acq = first_feasible_acquisition(direct, None)
-    steps = (Step(acq[0], SkillKind.ACQUISITION, acq[1]),) if acq else ()
-    notes = () if acq else ("no feasible skill for this item",)
-    return Decision(direct, steps, sims, tuple(dropped), simulated=True, notes=notes)
+    steps = (Step(base[0], SkillKind.ACQUISITION, base[1]),) if base else ()
+    notes = () if base else ("no feasible skill for this item",)
+    return Decision(direct, steps, sims, tuple(dropped), simulated=True, notes=notes, baseline=baseline)
 
 
 def after_execution(decision: Decision, reobserved: np.ndarray,
@@ -189,4 +202,4 @@ def after_execution(decision: Decision, reobserved: np.ndarray,
     acq = Step(ACQUISITION_ACTIONS[best], SkillKind.ACQUISITION, float(final[best]))
     steps = tuple(s for s in decision.steps if s.purpose is SkillKind.PRE_ACQUISITION) + (acq,)
     return Decision(decision.direct, steps, decision.candidates, decision.dropped, decision.simulated,
-                    tuple(notes)), final, runs
+                    tuple(notes), decision.baseline), final, runs

@@ -104,7 +104,7 @@ def score(results: list[PlateResult]) -> list[FoodScore]:
     rep: dict[str, list[float]] = defaultdict(list)
     for res in results:
         for r in res.items:
-            base[r.item.food_class].append(r.decision.success_before)
+            base[r.item.food_class].append(r.decision.baseline_success)
             rep[r.item.food_class].append(r.decision.success_after)
     scores = [FoodScore(f, len(base[f]), float(np.mean(base[f])), float(np.mean(rep[f]))) for f in FOOD_CLASSES if base[f]]
     allb = [v for f in base for v in base[f]]
@@ -132,7 +132,7 @@ def item_rows(name: str, result: PlateResult) -> list[dict]:
         rows.append({
             "plate": name, "item": r.item.item_id if r.item.item_id is not None else k, "food_class": r.item.food_class,
             "environment": r.item.environment, "bite_sized": r.item.bite_sized,
-            "baseline_predicted_success": f"{d.success_before:.4f}", "repeat_predicted_success": f"{d.success_after:.4f}",
+            "baseline_predicted_success": f"{d.baseline_success:.4f}", "repeat_predicted_success": f"{d.success_after:.4f}",
             "steps": " + ".join(st.skill for st in d.steps), "simulated_candidates": cands,
         })
     return rows

@@ -76,3 +76,29 @@ def test_repeat_once_rule():
 def test_bad_direct_vector():
     with pytest.raises(ValueError, match="3 finite rates"):
         decide(np.array([0.5, np.nan, 0.1]), never_simulate, ALWAYS)
+
+
+def test_the_baseline_is_scored_with_a_skill_the_robot_can_run():
+    """A direct skill that does not validate scores for neither side: the baseline takes the best
+    one that does (here the plate's crowding rules out scooping)."""
+    no_scoop = lambda skill, after: "scoop: the bowl hits a neighbour" if skill == "scoop" else None  # noqa: E731
+    d = decide(np.array([0.15, 0.85, 0.1]), never_simulate, no_scoop, threshold=0.7)
+    assert d.success_before == pytest.approx(0.85)  # what was predicted
+    assert d.baseline_success == pytest.approx(0.15)  # what acquiring directly can do here
+    assert [s.skill for s in d.steps] == ["skewer"] and d.success_after == pytest.approx(0.15)
+
+    def sim(actions):
+        return [Candidate(a, np.array([0.1, 0.8 if a == "push_pos_x" else 0.3, 0.1])) for a in actions]
+
+    def no_scoop_directly(skill, after):
+        return "scoop: blocked" if skill == "scoop" and after is None else None
+
+    d = decide(np.array([0.2, 0.5, 0.1]), sim, no_scoop_directly)
+    assert [s.skill for s in d.steps] == ["push_pos_x", "scoop"]
+    assert d.baseline_success == pytest.approx(0.2) and d.success_after == pytest.approx(0.8)
+    nothing = decide(np.array([0.2, 0.5, 0.1]), lambda a: [], lambda s, after: "out of reach")
+    assert nothing.steps == () and nothing.baseline_success == 0.0
+    # a decision built by hand (no validation ran) is scored on its prediction
+    from repeat_feeding.decision import Decision
+
+    assert Decision(np.array([0.3, 0.6, 0.1]), ()).baseline_success == pytest.approx(0.6)
