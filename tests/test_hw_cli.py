@@ -57,6 +57,10 @@ def test_without_a_log_dir_no_flight_record_is_claimed(capsys):
     (["--skill", "nope"], "unknown skill 'nope'"),
     (["--faults", "drop,bogus"], "unknown fault(s) bogus; allowed: drop, delay"),
     (["--rate", "5000"], "allowed 100..1000 Hz"),
+    (["--device-cpus", "999"], "--device-cpus: child placement: CPU(s) [999] do not exist"),
+    (["--device-cpus", "x"], "--device-cpus: CPU list 'x'"),
+    (["--pin-cpu", "999"], "--pin-cpu 999: cannot pin to it"),
+    (["--clock", "sim", "--device-cpus", "0"], "--pin-cpu and --device-cpus are for --clock real"),
 ])
 def test_hil_bad_input_exit_2(argv, msg, capsys):
     base = {"--robot": "franka_panda", "--skill": "push_pos_x"}
@@ -77,3 +81,18 @@ def test_hil_with_a_bad_wrench_record_exit_2(tmp_path, capsys):
 def test_replay_of_a_non_session_exit_2(tmp_path, capsys):
     assert main(["replay", str(tmp_path)]) == 2
     assert "no session.json" in capsys.readouterr().err
+
+
+def test_hil_with_the_bridge_and_its_devices_on_separate_cpus(capsys):
+    import os
+
+    cpus = os.sched_getaffinity(0)
+    other = max(cpus)
+    try:  # the command pins the process it runs in: here that is pytest's, given back below
+        rc = main(["hil", "--robot", "franka_panda", "--skill", "push_pos_x", "--faults", "force_spike",
+                   "--fault-at", "0.1", "--pin-cpu", str(other), "--device-cpus", str(min(cpus)), "--json"])
+        assert os.sched_getaffinity(0) == {other}
+    finally:
+        os.sched_setaffinity(0, cpus)
+    out = json.loads(capsys.readouterr().out)
+    assert rc == 0 and out["ok"] and [s["cause"] for s in out["safety_stops"]] == ["force_limit"]

@@ -14,6 +14,8 @@ from . import _record_args as record_args
 if TYPE_CHECKING:
     import numpy as np
 
+    from hw_bridge.child_process import ChildPlacement
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -44,6 +46,13 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="real: monotonic clock, devices in their own thread (default); sim: stepped clock, faster than real time")
     p.add_argument("--rt-priority", type=int, default=0, metavar="P",
                    help="with --clock real: run under SCHED_FIFO priority P (1..99) if the system allows it; 0 = normal")
+    p.add_argument("--pin-cpu", type=int, default=None, metavar="CPU",
+                   help="with --clock real: pin the bridge (this process) to this CPU; pair it with --device-cpus on "
+                        "the others so the simulated devices never take the bridge's core (the measured layout: "
+                        "hw_bridge/README.md, Benchmark)")
+    p.add_argument("--device-cpus", metavar="LIST",
+                   help="with --clock real: CPUs of the bridge's child processes (simulated devices, Dynamixel "
+                        "worker), e.g. 0 or 0,2-3 (default: every CPU)")
     p.add_argument("--wrench", metavar="FILE.npz",
                    help="feed the F/T simulator a recorded wrench instead of MuJoCo contact with a wall: an .npz "
                         "written by hw_bridge.sim.wrench.save_wrench_record, 'series' (K, 7) rows t, F, T in the "
@@ -99,6 +108,7 @@ def run(args: argparse.Namespace) -> int:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(args.rt_priority))
         except (PermissionError, OSError, AttributeError) as e:
             print(f"repeat-feeding hil: cannot use SCHED_FIFO ({e}); running on the normal scheduler", file=sys.stderr)
+    placement = _placement(args)
     robot, plan, rep = prepare(args.robot, args.skill)
     ft = args.ft or robot.config.devices.ft
     utensil = args.utensil or robot.config.devices.utensil
@@ -118,7 +128,7 @@ def run(args: argparse.Namespace) -> int:
                 hil_run = run_once(robot, plan, rep.trajectory, fault=fault, fault_at_s=args.fault_at,
                                    rate_hz=args.rate, realtime=args.clock == "real", ft_source=source, wall_at_m=wall,
                                    log_dir=log_dir, ft_tip_path_m=tip_path, ft_backend=FtBackend(ft),
-                                   utensil_backend=UtensilBackend(utensil))
+                                   utensil_backend=UtensilBackend(utensil), child_placement=placement)
                 runs.append(hil_run.to_dict())
                 if recorder is not None and log_dir is not None:
                     from ..recording import record_hil_session
@@ -165,3 +175,30 @@ def run(args: argparse.Namespace) -> int:
         print(("all runs ended as expected" if ok else "some checks FAILED")
               + (f"; {misses} cycle(s) overran their {1e3 / args.rate:.1f} ms period (start lateness + work)" if misses else ""))
     return 0 if ok else 1
+
+
+def _placement(args: argparse.Namespace) -> ChildPlacement:
+    """The bridge's pinning (applied here) and its children's CPUs, from --pin-cpu / --device-cpus.
+
+    Raises:
+        UsageError: either flag with --clock sim (nothing runs in real time there), a CPU this
+            machine does not have, or a CPU list that is not one.
+    """
+    import os
+
+    from hw_bridge.child_process import ChildPlacement, parse_cpus
+    from hw_bridge.errors import ConfigError
+
+    if args.clock != "real" and (args.pin_cpu is not None or args.device_cpus):
+        raise UsageError("--pin-cpu and --device-cpus are for --clock real (a stepped run has no child processes)")
+    try:
+        placement = ChildPlacement(parse_cpus(args.device_cpus) if args.device_cpus else None)
+    except ConfigError as e:
+        raise UsageError(f"--device-cpus: {e}") from None
+    if args.pin_cpu is not None:
+        try:
+            os.sched_setaffinity(0, {args.pin_cpu})
+        except (OSError, ValueError) as e:
+            raise UsageError(f"--pin-cpu {args.pin_cpu}: cannot pin to it ({e}); this machine has CPUs "
+                             f"0..{(os.cpu_count() or 1) - 1}") from None
+    return placement
