@@ -38,7 +38,7 @@ import sys
 import numpy as np
 
 from .backends import DynamixelWorker, FtBackend, UtensilBackend
-from .child_process import ChildPlacement, parse_cpus
+from .child_process import ChildPlacement, parse_cpus, pin_to_cpu
 from .errors import ConfigError
 from .hil import prepare, run_once
 from .sim.wrench import no_wrench
@@ -209,11 +209,10 @@ def main(argv: list[str] | None = None) -> int:
     pinned = "unpinned"
     if a.pin_cpu is not None:
         try:
-            os.sched_setaffinity(0, {a.pin_cpu})
+            pin_to_cpu(a.pin_cpu)
             pinned = f"CPU {a.pin_cpu}"
-        except (OSError, ValueError) as e:
-            ap.error(f"--pin-cpu {a.pin_cpu}: cannot pin to it ({e}); this machine has CPUs "
-                     f"{sorted(os.sched_getaffinity(0))}")
+        except ConfigError as e:
+            ap.error(f"--pin-cpu {a.pin_cpu}: {e}")
     # Four threads hand each cycle's frames to each other (control, Notifier, simulated devices);
     # CPython's default 5 ms GIL switch interval would let one of them sit on the GIL for a
     # whole cycle.

@@ -65,6 +65,19 @@ class ChildPlacement:
             os.nice(int(self.nice))
 
 
+def pin_to_cpu(cpu: int) -> None:
+    """Pin the calling process (the bridge) to one CPU; its children take their own
+    :class:`ChildPlacement`.
+
+    Raises:
+        ConfigError: the CPU cannot be had here (the message names the ones that can).
+    """
+    try:
+        os.sched_setaffinity(0, {cpu})
+    except (OSError, ValueError) as e:
+        raise ConfigError(f"cannot pin to it ({e}); this machine has CPUs {sorted(os.sched_getaffinity(0))}") from None
+
+
 def parse_cpus(text: str) -> tuple[int, ...]:
     """``"0"``, ``"0,2"`` or ``"0-3"`` -> CPU numbers.
 

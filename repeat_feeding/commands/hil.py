@@ -184,9 +184,7 @@ def _placement(args: argparse.Namespace) -> ChildPlacement:
         UsageError: either flag with --clock sim (nothing runs in real time there), a CPU this
             machine does not have, or a CPU list that is not one.
     """
-    import os
-
-    from hw_bridge.child_process import ChildPlacement, parse_cpus
+    from hw_bridge.child_process import ChildPlacement, parse_cpus, pin_to_cpu
     from hw_bridge.errors import ConfigError
 
     if args.clock != "real" and (args.pin_cpu is not None or args.device_cpus):
@@ -197,8 +195,7 @@ def _placement(args: argparse.Namespace) -> ChildPlacement:
         raise UsageError(f"--device-cpus: {e}") from None
     if args.pin_cpu is not None:
         try:
-            os.sched_setaffinity(0, {args.pin_cpu})
-        except (OSError, ValueError) as e:
-            raise UsageError(f"--pin-cpu {args.pin_cpu}: cannot pin to it ({e}); this machine has CPUs "
-                             f"0..{(os.cpu_count() or 1) - 1}") from None
+            pin_to_cpu(args.pin_cpu)
+        except ConfigError as e:
+            raise UsageError(f"--pin-cpu {args.pin_cpu}: {e}") from None
     return placement
