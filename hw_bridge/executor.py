@@ -81,6 +81,9 @@ class PlanExecutor:
         self._offset = np.zeros(trajectory.q.shape[1])
         self._offset_version = 0
         self._t0, self._K = float(trajectory.t[0]), len(trajectory.t)
+        # (K, 3, n): position, velocity, acceleration of each control sample side by side, so a
+        # setpoint is one interpolation of one row pair rather than three.
+        self._qqq = np.stack([trajectory.q, trajectory.qd, trajectory.qdd], axis=1)
         self._cache: tuple[tuple[float, int], JointSetpoint] | None = None  # ((tau, offset version), setpoint)
         q0 = trajectory.q[0]
         self.last = JointSetpoint(q0.copy(), np.zeros_like(q0), np.zeros_like(q0))
@@ -108,13 +111,13 @@ class PlanExecutor:
     def _interp(self, tau: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Linear interpolation between the trajectory's control samples (what
         JointTrajectory.sample does, without its vectorized overhead for one time)."""
-        tr = self.traj
-        u = min(max((tau - self._t0) / tr.dt_s, 0.0), self._K - 1)
+        u = min(max((tau - self._t0) / self.traj.dt_s, 0.0), self._K - 1)
         i = min(int(u), max(self._K - 2, 0))
         f = u - i
         j = min(i + 1, self._K - 1)
-        return (tr.q[i] * (1 - f) + tr.q[j] * f, tr.qd[i] * (1 - f) + tr.qd[j] * f,
-                tr.qdd[i] * (1 - f) + tr.qdd[j] * f)
+        a = self._qqq
+        row = a[i] * (1 - f) + a[j] * f  # a fresh (3, n): its rows are the caller's to keep
+        return row[0], row[1], row[2]
 
     def _phase_at(self, tau: float) -> int:
         for p, ph in enumerate(self.phases):

@@ -8,6 +8,7 @@ thread through :meth:`on_message`; readers take :attr:`latest`.
 """
 from __future__ import annotations
 
+import math
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -42,7 +43,15 @@ class FtReading:
 
     @property
     def force_n(self) -> float:
-        return float(np.linalg.norm(self.wrench[:3]))
+        """|F|, N. Scalar arithmetic: ``np.linalg.norm`` costs the control loop ~10x more for
+        three numbers."""
+        fx, fy, fz = self.wrench[:3].tolist()
+        return math.sqrt(fx * fx + fy * fy + fz * fz)
+
+    @property
+    def raw_counts(self) -> tuple[int, ...]:
+        """The raw gauges (6,) as integer counts, the form the cycle's record keeps."""
+        return tuple(map(int, self.raw.tolist()))
 
 
 class FtLink(Protocol):

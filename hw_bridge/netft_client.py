@@ -202,7 +202,7 @@ class NetFtClient:
             status = ati.STATUS_ANY_ERROR if rec.status else 0
             w = netft.wrench_from_counts(raw, self.bias, self.cpf, self.cpt)
             self.latest = FtReading(self._seq, self._sample_time(rec.ft_sequence), raw, status, w)
-            self.history.append((t_wall, float(np.linalg.norm(w[:3]))))
+            self.history.append((t_wall, self.latest.force_n))
             self._pending_since = None
             self._event.set()
 

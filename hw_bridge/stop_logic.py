@@ -200,6 +200,10 @@ class StopMonitor:
         self.config = config
         self.pmin, self.pmax = np.asarray(position_min, float), np.asarray(position_max, float)
         self.vmax = np.asarray(velocity, float)
+        # The per-joint checks run on Python floats: for a handful of joints numpy's per-call
+        # overhead is most of the control loop's decision time.
+        self._vlim = (self.vmax * (1 + 1e-9)).tolist()
+        self._pmin_l, self._pmax_l = self.pmin.tolist(), self.pmax.tolist()
         self.fault: Decision | None = None
         self._last_raw: tuple | None = None
         self._last_seq = 0
@@ -240,17 +244,16 @@ class StopMonitor:
                 return StopCause.UTENSIL_FAULT, f"utensil axis {i}: error 0x{err:X}, state {st}"
         if x.arm_fault is not None:
             return StopCause.ARM_FAULT, x.arm_fault
-        q, qd = np.asarray(x.q_next), np.asarray(x.qd_next)
-        over_v = np.abs(qd) > self.vmax * (1 + 1e-9)
-        if over_v.any():
-            j = int(np.argmax(over_v))
-            return StopCause.SPEED_LIMIT, f"joint {j} setpoint velocity {qd[j]:.3f} rad/s beyond {self.vmax[j]:.3f} rad/s"
-        ahead = q + qd * c.limit_lookahead_s
-        out = (np.minimum(q, ahead) < self.pmin) | (np.maximum(q, ahead) > self.pmax)
-        if out.any():
-            j = int(np.argmax(out))
-            return StopCause.JOINT_LIMIT, (f"joint {j} setpoint {q[j]:.4f} rad (in {c.limit_lookahead_s * 1e3:.0f} ms: "
-                                           f"{ahead[j]:.4f}) leaves [{self.pmin[j]:.4f}, {self.pmax[j]:.4f}]")
+        # Written so that a NaN fails each check (a NaN setpoint is no setpoint to send).
+        for j, (v, lim) in enumerate(zip(x.qd_next, self._vlim, strict=True)):
+            if not abs(v) <= lim:
+                return StopCause.SPEED_LIMIT, f"joint {j} setpoint velocity {v:.3f} rad/s beyond {self.vmax[j]:.3f} rad/s"
+        la = c.limit_lookahead_s
+        for j, (qj, v, lo, hi) in enumerate(zip(x.q_next, x.qd_next, self._pmin_l, self._pmax_l, strict=True)):
+            ahead = qj + v * la
+            if not (lo <= qj <= hi and lo <= ahead <= hi):
+                return StopCause.JOINT_LIMIT, (f"joint {j} setpoint {qj:.4f} rad (in {la * 1e3:.0f} ms: "
+                                               f"{ahead:.4f}) leaves [{lo:.4f}, {hi:.4f}]")
         return None
 
     def evaluate(self, x: CycleInputs) -> Decision:

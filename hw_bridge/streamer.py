@@ -166,7 +166,7 @@ class Streamer:
         return CycleInputs(
             k=k, t_s=t, lateness_s=lateness_s, phase=self.ex.phase, phase_conditions=self.ex.streaming,
             end_force_n=ph.end_force_n, limit_force_n=ph.limit_force_n,
-            ft_seq=r.seq if r else 0, ft_raw=tuple(np.asarray(r.raw, dtype=np.int64).tolist()) if r else (0,) * 6,
+            ft_seq=r.seq if r else 0, ft_raw=r.raw_counts if r else (0,) * 6,
             force_n=r.force_n if r else 0.0, ft_age_s=(t - r.t_s) if r else math.inf,
             ft_status=r.status if r else 0, ft_error=self.ft.error,
             hb_age_s=u.hb_age_s, axis_error=u.axis_error, axis_state=u.axis_state, utensil_error=self.ut.error,

@@ -45,6 +45,10 @@ CASES = [
     (dict(qd_next=(0.0, 2.01, 0.0)), StopCause.SPEED_LIMIT),
     (dict(q_next=(1.001, 0.0, 0.0)), StopCause.JOINT_LIMIT),
     (dict(q_next=(0.995, 0.0, 0.0), qd_next=(1.5, 0.0, 0.0)), StopCause.JOINT_LIMIT),  # 4 ms ahead: 1.001
+    (dict(q_next=(-0.995, 0.0, 0.0), qd_next=(-1.5, 0.0, 0.0)), StopCause.JOINT_LIMIT),  # at the lower limit
+    # a NaN setpoint is no setpoint to send, even on a continuous joint
+    (dict(qd_next=(0.0, 0.0, math.nan)), StopCause.SPEED_LIMIT),
+    (dict(q_next=(0.0, 0.0, math.nan)), StopCause.JOINT_LIMIT),
 ]
 
 
