@@ -79,7 +79,7 @@ class _ArmServer:
 
     def _state(self) -> bytes:
         st = self.arm.read_state()
-        return self._m.encode(self._m.STATE, st.t_s, st.q.tolist(), st.qd.tolist(), st.fault)
+        return self._m.encode_state(st.t_s, st.q.tolist(), st.qd.tolist(), st.fault)
 
     def _loop(self) -> None:
         from ..arm.base import ArmFault
@@ -91,7 +91,10 @@ class _ArmServer:
             except (TimeoutError, ConnectionRefusedError):
                 data = None
             if data is not None:
-                kind, *fields = m.decode(data)
+                try:
+                    kind, *fields = m.decode(data)
+                except m.ArmLinkError:
+                    continue  # not this link's datagram: an arm ignores it
                 peer = sender
                 if kind == m.TARGET:
                     try:
