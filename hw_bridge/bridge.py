@@ -125,6 +125,24 @@ class BusEndpoint:
             self.bus.send(msg)
             self.tx += 1
 
+    def send_many(self, msgs: list[can.Message]) -> None:
+        """Send and log frames that go out together (a cycle's utensil setpoints), in order: in
+        one write where the bus can (:meth:`hw_bridge.sim.udp_bus.UdpBus.send_many`), one frame
+        after the other where it cannot (a real CAN interface)."""
+        many = getattr(self.bus, "send_many", None)
+        if many is None:
+            for m in msgs:
+                self.send(m)
+            return
+        ts = time.time()
+        with self._lock:
+            for m in msgs:
+                m.timestamp, m.is_rx = ts, False
+                if self.log is not None:
+                    self.log.on_message_received(m)
+            many(msgs)
+            self.tx += len(msgs)
+
     def bus_error(self) -> str | None:
         """Text of a receive failure (of the Notifier thread, or of :meth:`poll`), or None while
         receiving is healthy."""

@@ -120,6 +120,12 @@ class FaultyBus(can.BusABC):
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         self.inner.send(msg, timeout)
 
+    @property
+    def send_many(self):
+        """The inner bus's ``send_many`` (faults act on received frames only); AttributeError
+        where it has none, so callers fall back to :meth:`send`."""
+        return self.inner.send_many
+
     def _active(self) -> bool:
         return self.fault is not None and self.clock.now() >= self.fault.t_fault_s
 

@@ -168,7 +168,7 @@ class HilWorld:
             if stepped:
                 clock.add_ticker(self.utensil.step)
         else:
-            self.utensil = UtensilClient(self.endpoint.send, clock)
+            self.utensil = UtensilClient(self.endpoint.send, clock, send_many=self.endpoint.send_many)
         if netft_link is not None:
             self.ft = NetFtClient(("127.0.0.1", netft_link[0]), clock, calinfo_port=netft_link[1],
                                   counts_per_force=netft_link[2], counts_per_torque=netft_link[3],

@@ -50,10 +50,15 @@ class UtensilClient:
         clock: the bridge clock.
         node_ids: (pitch node, roll node).
         rad_per_turn: joint radians per motor turn (2 pi for a direct drive).
+        send_many: optional callable(list of msgs) sending frames that go out together (a
+            cycle's two setpoints; :meth:`hw_bridge.bridge.BusEndpoint.send_many`); default:
+            ``send`` for each.
     """
 
-    def __init__(self, send, clock: Clock, node_ids: tuple[int, int] = (1, 2), rad_per_turn: float = 2 * math.pi):
+    def __init__(self, send, clock: Clock, node_ids: tuple[int, int] = (1, 2), rad_per_turn: float = 2 * math.pi,
+                 send_many=None):
         self._send = send
+        self._send_many = send_many
         self.clock = clock
         self.nodes = tuple(NodeIds(n) for n in node_ids)
         self.k = rad_per_turn
@@ -119,8 +124,13 @@ class UtensilClient:
 
     def set_position(self, q_rad: np.ndarray, qd_rad_s: np.ndarray) -> None:
         """Position setpoints (2,) rad with velocity feed-forward (2,) rad/s for pitch and roll."""
-        for i, n in enumerate(self.nodes):
-            self._send(od.encode_input_pos(n, od.InputPos(float(q_rad[i]) / self.k, float(qd_rad_s[i]) / self.k)))
+        msgs = [od.encode_input_pos(n, od.InputPos(float(q_rad[i]) / self.k, float(qd_rad_s[i]) / self.k))
+                for i, n in enumerate(self.nodes)]
+        if self._send_many is not None:
+            self._send_many(msgs)
+        else:
+            for m in msgs:
+                self._send(m)
 
     def estop(self) -> None:
         for n in self.nodes:

@@ -10,12 +10,12 @@ from hw_bridge.arm.udp_arm import ArmLinkError, UdpArm
 from hw_bridge.backends import FtBackend, UtensilBackend
 from hw_bridge.clock import SimClock
 from hw_bridge.errors import ConfigError
-from hw_bridge.faults import EXPECTED_CAUSE
+from hw_bridge.faults import EXPECTED_CAUSE, FaultyBus
 from hw_bridge.hil import HilWorld, default_wall_at_m, run_once
 from hw_bridge.protocol import StopCause
 from hw_bridge.sim.bus import loopback_bus
 from hw_bridge.sim.device_process import DeviceProcess, DeviceProcessError, DeviceSpec
-from hw_bridge.sim.udp_bus import UdpBus, decode_frame, encode_frame
+from hw_bridge.sim.udp_bus import UdpBus, decode_frame, decode_frames, encode_frame
 
 
 def _undisturbed(run_fn, tries: int = 5):
@@ -69,6 +69,65 @@ def test_udp_bus_refuses_what_is_no_frame():
         decode_frame(good[:-1])
     with pytest.raises(ConfigError, match="not a port"):
         UdpBus(peers=[70000])
+
+
+def test_udp_bus_sends_a_cycles_frames_in_one_datagram_and_they_arrive_one_by_one_in_order():
+    a, b = UdpBus(), UdpBus()
+    try:
+        a.add_peer(b.port)
+        first = [can.Message(arbitration_id=0x20 + i, is_extended_id=False, data=bytes([i] * 8)) for i in range(3)]
+        a.send_many(first)
+        a.send(can.Message(arbitration_id=0x7, is_extended_id=False, data=b"\x09"))
+        got = [b.recv(1.0) for _ in range(4)]
+        assert [g.arbitration_id for g in got] == [0x20, 0x21, 0x22, 0x7]
+        assert [bytes(g.data) for g in got[:3]] == [bytes([i] * 8) for i in range(3)]
+        assert got[0].timestamp == got[2].timestamp  # one write, one stamp
+        assert b.recv(0.01) is None
+        with pytest.raises(can.CanOperationError, match="at most 16"):
+            a.send_many(first * 6)
+    finally:
+        a.shutdown()
+        b.shutdown()
+
+
+def test_a_datagram_of_frames_cut_short_is_refused():
+    one = encode_frame(can.Message(arbitration_id=1, is_extended_id=False, data=b"\x01\x02"), 1.0)
+    assert [m.arbitration_id for m in decode_frames(one + one)] == [1, 1]
+    with pytest.raises(can.CanOperationError, match="shorter than a frame header"):
+        decode_frames(one + one[:5])
+    with pytest.raises(can.CanOperationError, match="followed by"):
+        decode_frame(one + one)
+
+
+def test_the_endpoint_logs_every_frame_sent_together_and_falls_back_to_one_by_one():
+    """send_many logs each frame (the session's .asc must show both setpoints) and counts them;
+    on a bus without send_many (the in-process bus, a real CAN interface) it sends them one by one."""
+    from hw_bridge.bridge import BusEndpoint
+
+    class Log(can.Listener):
+        def __init__(self):
+            self.got = []
+
+        def on_message_received(self, msg):
+            self.got.append(msg.arbitration_id)
+
+    msgs = [can.Message(arbitration_id=0x2C, is_extended_id=False, data=bytes(8)),
+            can.Message(arbitration_id=0x4C, is_extended_id=False, data=bytes(8))]
+    rx = UdpBus()
+    tx = UdpBus(peers=[rx.port])
+    faulty = FaultyBus(tx, SimClock())
+    loop = loopback_bus("lb-many")
+    for bus in (faulty, loop):
+        log = Log()
+        ep = BusEndpoint(bus, [], log=log)
+        try:
+            ep.send_many(msgs)
+            assert log.got == [0x2C, 0x4C] and ep.tx == 2
+        finally:
+            ep.close()
+    assert [rx.recv(1.0).arbitration_id for _ in range(2)] == [0x2C, 0x4C]
+    for bus in (faulty, rx, loop):
+        bus.shutdown()
 
 
 def test_loopback_bus_gives_each_receiver_its_own_frame():
