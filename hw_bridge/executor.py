@@ -26,6 +26,9 @@ class Mode(StrEnum):
 
 STREAM, PHASE_BRAKE, SAFETY_BRAKE, DONE = Mode.STREAM, Mode.PHASE_BRAKE, Mode.SAFETY_BRAKE, Mode.DONE
 
+#: Most setpoints :class:`PlanExecutor` computes ahead (60 s at 1 kHz; ~10 MB for 9 joints).
+MAX_PRECOMPUTED_STEPS = 60_000
+
 
 @dataclass(frozen=True)
 class PhaseSpec:
@@ -88,6 +91,29 @@ class PlanExecutor:
         q0 = trajectory.q[0]
         self.last = JointSetpoint(q0.copy(), np.zeros_like(q0), np.zeros_like(q0))
         self.t_end = phases[-1].t_end_s
+        self._pre_index, self._pre = self._precompute()
+
+    def _precompute(self) -> tuple[dict[float, int], np.ndarray]:
+        """The interpolated samples at the times :meth:`step` reaches streaming from the start (the
+        same float sums), computed once and read-only, so that a cycle looks its setpoint up.
+        Bit for bit what :meth:`_interp` gives at those times (the same operations, vectorized);
+        any other time (after a phase stop re-anchors the plan, past
+        :data:`MAX_PRECOMPUTED_STEPS`) is interpolated in the cycle."""
+        taus: list[float] = []
+        tau = 0.0
+        while len(taus) < MAX_PRECOMPUTED_STEPS:
+            tau = min(tau + self.dt_s, self.t_end)
+            taus.append(tau)
+            if tau >= self.t_end:
+                break
+        t = np.array(taus)
+        u = np.minimum(np.maximum((t - self._t0) / self.traj.dt_s, 0.0), self._K - 1)
+        i = np.minimum(u.astype(np.int64), max(self._K - 2, 0))
+        f = (u - i)[:, None, None]
+        j = np.minimum(i + 1, self._K - 1)
+        rows = self._qqq[i] * (1 - f) + self._qqq[j] * f
+        rows.flags.writeable = False  # shared by every setpoint made from it
+        return {tau: k for k, tau in enumerate(taus)}, rows
 
     @property
     def phase_spec(self) -> PhaseSpec:
@@ -103,7 +129,12 @@ class PlanExecutor:
         key = (tau, self._offset_version)
         if self._cache is not None and self._cache[0] == key:
             return self._cache[1]
-        q, qd, qdd = self._interp(tau)
+        k = self._pre_index.get(tau)
+        if k is not None:
+            row = self._pre[k]
+            q, qd, qdd = row[0], row[1], row[2]
+        else:
+            q, qd, qdd = self._interp(tau)
         sp = JointSetpoint(q + self._offset, qd, qdd)
         self._cache = (key, sp)
         return sp

@@ -60,6 +60,38 @@ def test_executor_streams_resampled_at_its_own_rate():
     np.testing.assert_allclose(ex.last.q, [0.1, 0.2])
 
 
+def _curved_traj(dt=0.005, T=1.0):
+    t = np.arange(0, T + 1e-9, dt)
+    q = np.stack([np.sin(3 * t), t ** 3, np.cos(t) - 1], axis=1)
+    qd = np.stack([3 * np.cos(3 * t), 3 * t ** 2, -np.sin(t)], axis=1)
+    qdd = np.stack([-9 * np.sin(3 * t), 6 * t, -np.cos(t)], axis=1)
+    return JointTrajectory(t, q, qd, qdd, np.array([0.0, 0.5, 1.0]), q[[0, 100, 200]], np.ones(3), dt)
+
+
+@pytest.mark.parametrize("dt", [0.002, 0.001, 0.003])
+def test_the_precomputed_setpoints_are_the_interpolation_bit_for_bit(dt):
+    """What a cycle looks up is what it would have interpolated, at every time step() reaches;
+    and after a phase stop (times off the precomputed ones) it interpolates."""
+    phases = (PhaseSpec("a", 0.0, 0.5, None, 15.0), PhaseSpec("b", 0.5, 1.0, None, 20.0))
+    ex = PlanExecutor(_curved_traj(), phases, np.full(3, 50.0), np.full(3, 500.0), dt)
+    n, before, after = 0, [], []
+    while ex.mode == STREAM:
+        peek = ex.peek()
+        s = ex.step()
+        q, qd, qdd = ex._interp(s.tau_s)
+        assert np.array_equal(s.setpoint.q, q + ex._offset) and np.array_equal(s.setpoint.qd, qd)
+        assert np.array_equal(s.setpoint.qdd, qdd) and np.array_equal(peek.q, s.setpoint.q)
+        # looked up (a shared row nobody may change) until the phase stop, interpolated after
+        (after if n >= 100 else before).append(s.setpoint.qd.flags.writeable)
+        n += 1
+        if n == 100:
+            ex.phase_stop()
+            while ex.mode == PHASE_BRAKE:
+                ex.step()
+    assert n > 100 and ex.mode == DONE
+    assert not any(before) and any(after)
+
+
 def test_phase_stop_brakes_then_continues_the_next_phase_from_where_it_stopped():
     ex = PlanExecutor(_traj(), PHASES, ACC, JERK, 0.002)
     for _ in range(100):
