@@ -12,6 +12,11 @@ The rule (paper, "REPeat" and "Evaluation Procedure"):
 5. every chosen skill must validate on the robot; an infeasible one is dropped with its reason
    and the next-best option is taken.
 
+Rule 5 applies to every comparison: "the best" of rules 2 and 4 is the best option the robot
+can run (a direct skill that does not validate cannot be what makes simulating unnecessary, nor
+what a candidate must beat), and a candidate is worth its best acquisition that validates after
+it.
+
 The simulator, the predictor and the validator come in as callables, so the rule is tested on
 its own and the pipeline supplies the real ones.
 """
@@ -146,29 +151,33 @@ def decide(
             dropped.append((action, why))
         return None
 
-    best_direct = float(np.max(direct))
     # The baseline, and the fallback below: acquire directly with the best skill the robot can run.
     base = first_feasible_acquisition(direct, None)
     baseline = base[1] if base is not None else 0.0
-    if best_direct >= threshold and base is not None:
+    if base is not None and baseline >= threshold:
         return Decision(direct, (Step(base[0], SkillKind.ACQUISITION, base[1]),), dropped=tuple(dropped),
                         baseline=baseline)
 
     sims = tuple(simulate(list(candidates)))
-    # Candidates by predicted outcome, best first; only those that beat direct acquisition.
+    # Candidates by predicted outcome, best first. A candidate is worth its best acquisition that
+    # validates after it, never more than its best prediction: once a candidate's best cannot
+    # beat what is already had, no later one can (and none is validated for nothing).
     ranked = sorted(((c, c.success) for c in sims if c.success is not None), key=lambda cs: -cs[0].best)
+    chosen: tuple[Candidate, tuple[str, float]] | None = None
     for c, success in ranked:
-        if c.best <= best_direct:
+        if c.best <= (chosen[1][1] if chosen is not None else baseline):
             break
         why = feasible(c.action, None)
         if why is not None:
             dropped.append((c.action, why))
             continue
         acq = first_feasible_acquisition(success, c.action)
-        if acq is None:
-            continue
-        steps: tuple[Step, ...] = (Step(c.action, SkillKind.PRE_ACQUISITION, c.best, repeat_if_not_improved=True),
-                 Step(acq[0], SkillKind.ACQUISITION, acq[1]))
+        if acq is not None and acq[1] > (chosen[1][1] if chosen is not None else baseline):
+            chosen = (c, acq)
+    if chosen is not None:
+        c, acq = chosen
+        steps: tuple[Step, ...] = (Step(c.action, SkillKind.PRE_ACQUISITION, acq[1], repeat_if_not_improved=True),
+                                   Step(acq[0], SkillKind.ACQUISITION, acq[1]))
         return Decision(direct, steps, sims, tuple(dropped), simulated=True, baseline=baseline)
     # No pre-acquisition helps (or none is feasible): acquire directly with the best option.
     steps = (Step(base[0], SkillKind.ACQUISITION, base[1]),) if base else ()
@@ -193,11 +202,13 @@ def after_execution(decision: Decision, reobserved: np.ndarray,
     runs = 1
     final = reobserved
     notes = list(decision.notes)
-    if float(np.max(reobserved)) <= decision.success_before:
+    # "Improved" against what acquiring directly could have done (rule 5's baseline).
+    before = decision.baseline_success
+    if float(np.max(reobserved)) <= before:
         final = np.asarray(execute_again(pre[0].skill), dtype=float)
         runs = 2
         notes.append(f"{pre[0].skill} did not improve the predicted success "
-                     f"({np.max(reobserved):.2f} <= {decision.success_before:.2f}): repeated once")
+                     f"({np.max(reobserved):.2f} <= {before:.2f}): repeated once")
     best = int(np.argmax(final))
     acq = Step(ACQUISITION_ACTIONS[best], SkillKind.ACQUISITION, float(final[best]))
     steps = tuple(s for s in decision.steps if s.purpose is SkillKind.PRE_ACQUISITION) + (acq,)
