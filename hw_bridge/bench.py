@@ -154,11 +154,22 @@ def _unmeasured(lat: dict) -> str:
     return f"; {len(u)} stopped before the spike ({', '.join(u)}: the machine stalled)" if u else ""
 
 
+def _as_another_process() -> None:
+    """In the busy-core process before it starts: the normal scheduler and every CPU. Inherited
+    from a bench under ``--rt-priority`` and ``--pin-cpu``, it would be a SCHED_FIFO loop on the
+    bridge's own CPU, which never lets the bench run again (FIFO does not share a CPU between
+    equals)."""
+    if hasattr(os, "sched_setscheduler"):
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    os.sched_setaffinity(0, range(os.cpu_count() or 1))
+
+
 def _start_busy_core():
-    """Another process that keeps one core busy (a Python loop that never sleeps)."""
+    """Another process that keeps one core busy (a Python loop that never sleeps), on the normal
+    scheduler, free to run on any CPU (:func:`_as_another_process`)."""
     import subprocess
 
-    return subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    return subprocess.Popen([sys.executable, "-c", "while True: pass"], preexec_fn=_as_another_process)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -111,3 +111,35 @@ def test_steal_time_is_the_share_of_the_eighth_counter():
     assert steal_pct(None, [1] * 10) is None and steal_pct([0] * 10, [0] * 10) is None
     now = cpu_times()
     assert now is None or (len(now) >= 8 and all(v >= 0 for v in now))
+
+
+def test_the_busy_core_process_is_a_normal_one_whatever_the_bench_runs_as():
+    """A bench pinned to one CPU (and under SCHED_FIFO where allowed) starts its busy-core loop on
+    the normal scheduler and every CPU: inherited, a FIFO loop on the bridge's CPU never lets the
+    bench run again."""
+    import subprocess
+    import sys
+
+    script = """
+import os, json
+os.sched_setaffinity(0, {0})
+try:
+    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+    fifo = True
+except OSError:
+    fifo = False
+from hw_bridge.bench import _start_busy_core
+hog = _start_busy_core()
+try:
+    print(json.dumps({"fifo": fifo, "cpus": sorted(os.sched_getaffinity(hog.pid)),
+                      "policy": os.sched_getscheduler(hog.pid), "other": os.SCHED_OTHER}))
+finally:
+    hog.kill()
+    hog.wait()
+"""
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60, check=True)
+    got = json.loads(out.stdout)
+    import os
+
+    assert got["cpus"] == list(range(os.cpu_count() or 1))
+    assert got["policy"] == got["other"]
