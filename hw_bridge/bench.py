@@ -102,7 +102,7 @@ def steal_pct(before: list[int] | None, after: list[int] | None) -> float | None
 def _stream(robot, plan, traj, rate_hz: float, seconds: float, log: bool = False,
             ft: FtBackend = FtBackend.ATI_CAN, utensil: UtensilBackend = UtensilBackend.ODRIVE,
             devices: str = "process", dxl_worker: DynamixelWorker = DynamixelWorker.PROCESS,
-            placement: ChildPlacement = ChildPlacement()) -> dict:
+            placement: ChildPlacement = ChildPlacement(), busy_wait: bool = False) -> dict:
     import tempfile
 
     in_process = devices == "thread"
@@ -111,7 +111,7 @@ def _stream(robot, plan, traj, rate_hz: float, seconds: float, log: bool = False
         run = run_once(robot, plan, traj, rate_hz=rate_hz, realtime=True, max_duration_s=seconds,
                        hold_after_s=seconds, bus_monitor=False, log_dir=f"{tmp}/session" if log else None,
                        ft_backend=ft, utensil_backend=utensil, device_process=not in_process,
-                       dynamixel_worker=dxl_worker, child_placement=placement)
+                       dynamixel_worker=dxl_worker, child_placement=placement, busy_wait=busy_wait)
     steal = steal_pct(cpu0, cpu_times())
     r = run.result
     return {"rate_hz": rate_hz, "ft": ft.value, "utensil": utensil.value, "session_log": log, "steal_pct": steal,
@@ -129,7 +129,8 @@ def _stream(robot, plan, traj, rate_hz: float, seconds: float, log: bool = False
 
 def _latency(robot, plan, traj, trials: int, seed: int, ft: FtBackend = FtBackend.ATI_CAN,
              devices: str = "process", utensil: UtensilBackend = UtensilBackend.ODRIVE,
-             dxl_worker: DynamixelWorker = DynamixelWorker.PROCESS, placement: ChildPlacement = ChildPlacement()) -> dict:
+             dxl_worker: DynamixelWorker = DynamixelWorker.PROCESS, placement: ChildPlacement = ChildPlacement(),
+             busy_wait: bool = False) -> dict:
     rng = np.random.default_rng(seed)
     zero = no_wrench  # no contact needed: the spike is the load
     lat = []
@@ -138,7 +139,7 @@ def _latency(robot, plan, traj, trials: int, seed: int, ft: FtBackend = FtBacken
         run = run_once(robot, plan, traj, fault="force_spike", fault_at_s=float(rng.uniform(0.03, 0.08)),
                        rate_hz=1000.0, realtime=True, ft_source=zero, max_duration_s=0.3, ft_backend=ft,
                        device_process=devices == "process", utensil_backend=utensil, dynamixel_worker=dxl_worker,
-                       child_placement=placement)
+                       child_placement=placement, busy_wait=busy_wait)
         if run.stop_latency_ms is not None:
             lat.append(run.stop_latency_ms)
         else:
@@ -202,10 +203,20 @@ def main(argv: list[str] | None = None) -> int:
                          "(default 0)")
     ap.add_argument("--busy-core", action="store_true",
                     help="keep one core busy with another process (a spinning loop) while streaming")
+    ap.add_argument("--busy-wait", action="store_true",
+                    help="the bridge spins through its sleeps and waits instead of blocking (its core never idles; "
+                         "it takes the whole core: pair it with --pin-cpu and --device-cpus); normal scheduler "
+                         "only, not with --rt-priority")
     ap.add_argument("--json", action="store_true", help="print JSON instead of the table")
     a = ap.parse_args(argv)
     if a.repeats < 1:
         ap.error(f"--repeats {a.repeats}: must be >= 1")
+    if a.busy_wait and a.rt_priority:
+        ap.error("--busy-wait with --rt-priority: a real-time thread that never blocks starves the kernel's per-CPU "
+                 "work on its core; choose one")
+    if a.busy_wait and a.pin_cpu is None:
+        print("--busy-wait without --pin-cpu: the spinning bridge competes with its own devices for the cores",
+              file=sys.stderr)
     try:
         placement = ChildPlacement(parse_cpus(a.device_cpus) if a.device_cpus else None, a.device_nice)
     except ConfigError as e:
@@ -239,19 +250,19 @@ def main(argv: list[str] | None = None) -> int:
     hog = _start_busy_core() if a.busy_core else None
     try:
         for i in range(a.repeats):
-            rows = [_stream(robot, plan, traj, 1000.0, a.seconds, devices=dev, placement=placement),
-                    _stream(robot, plan, traj, 500.0, a.seconds, devices=dev, placement=placement),
-                    _stream(robot, plan, traj, 500.0, a.seconds, log=True, devices=dev, placement=placement),
-                    _stream(robot, plan, traj, 500.0, a.seconds, ft=FtBackend.NETFT, devices=dev, placement=placement),
+            rows = [_stream(robot, plan, traj, 1000.0, a.seconds, devices=dev, placement=placement, busy_wait=a.busy_wait),
+                    _stream(robot, plan, traj, 500.0, a.seconds, devices=dev, placement=placement, busy_wait=a.busy_wait),
+                    _stream(robot, plan, traj, 500.0, a.seconds, log=True, devices=dev, placement=placement, busy_wait=a.busy_wait),
+                    _stream(robot, plan, traj, 500.0, a.seconds, ft=FtBackend.NETFT, devices=dev, placement=placement, busy_wait=a.busy_wait),
                     _stream(robot, plan, traj, 500.0, a.seconds, ft=FtBackend.NETFT, utensil=UtensilBackend.DYNAMIXEL,
-                            devices=dev, dxl_worker=dxl, placement=placement)]
+                            devices=dev, dxl_worker=dxl, placement=placement, busy_wait=a.busy_wait)]
             for r in rows:
                 r["repeat"] = i
             repeats.append(rows)
-        lat = _latency(robot, plan, traj, a.trials, a.seed, devices=dev, placement=placement)
-        lat_netft = _latency(robot, plan, traj, a.trials, a.seed, ft=FtBackend.NETFT, devices=dev, placement=placement)
+        lat = _latency(robot, plan, traj, a.trials, a.seed, devices=dev, placement=placement, busy_wait=a.busy_wait)
+        lat_netft = _latency(robot, plan, traj, a.trials, a.seed, ft=FtBackend.NETFT, devices=dev, placement=placement, busy_wait=a.busy_wait)
         lat_flair = _latency(robot, plan, traj, a.trials, a.seed, ft=FtBackend.NETFT, devices=dev,
-                             utensil=UtensilBackend.DYNAMIXEL, dxl_worker=dxl, placement=placement)
+                             utensil=UtensilBackend.DYNAMIXEL, dxl_worker=dxl, placement=placement, busy_wait=a.busy_wait)
     finally:
         if hog is not None:
             hog.kill()
@@ -264,7 +275,7 @@ def main(argv: list[str] | None = None) -> int:
                "safety_stops": sum(bool(rr[j]["safety_stops"]) for rr in repeats)} for j, r in enumerate(rows)]
     out = {"machine": f"{platform.machine()}, {os.cpu_count()} cores, {platform.python_implementation()} "
                       f"{platform.python_version()}, load avg {os.getloadavg()[0]:.1f} at start",
-           "scheduler": sched, "pinned": pinned, "devices": dev, "busy_core": a.busy_core,
+           "scheduler": sched, "pinned": pinned, "busy_wait": a.busy_wait, "devices": dev, "busy_core": a.busy_core,
            "device_cpus": list(placement.cpus) if placement.cpus is not None else "all", "device_nice": placement.nice,
            "streaming": rows, "repeats": repeats, "spread": spread,
            "dynamixel_worker": dxl.value,
@@ -276,7 +287,8 @@ def main(argv: list[str] | None = None) -> int:
     if a.json:
         print(json.dumps(out, indent=1))
         return 0
-    print(f"hw_bridge benchmark on {out['machine']}, {sched}, {pinned}, devices in {dev}s "
+    print(f"hw_bridge benchmark on {out['machine']}, {sched}, {pinned}{', busy-waiting' if a.busy_wait else ''}, "
+          f"devices in {dev}s "
           f"(CPUs {out['device_cpus']}, nice {placement.nice}), "
           f"Dynamixel worker in a {dxl.value}"
           f"{', one core kept busy' if a.busy_core else ''} ({a.robot}, {a.skill}, simulated devices, virtual CAN)")

@@ -6,10 +6,13 @@ dead-man timers all read the same clock object, never wall time.
 """
 from __future__ import annotations
 
+import os
 import threading
 import time
 from collections.abc import Callable
 from typing import Protocol
+
+from .errors import ConfigError
 
 
 class Clock(Protocol):
@@ -56,6 +59,52 @@ class MonotonicClock:
             if rest <= 0:
                 return event.is_set()
             pump(rest)
+        return True
+
+
+class BusyWaitClock(MonotonicClock):
+    """A :class:`MonotonicClock` that never blocks: it spins through every sleep and polls every
+    wait (the bus with a zero timeout, an event by checking it), so the control thread's core is
+    never idle.
+
+    For a bridge on a core of its own (``--pin-cpu``) on the normal scheduler. On a virtual
+    machine the cycle after a blocking sleep runs slower (the idle core's wake-up, cold caches);
+    spinning keeps the core awake, at the price of the whole core. Each turn of the spin gives
+    the interpreter and the CPU away for a moment (``os.sched_yield``, which releases the GIL)
+    so the bridge's other threads (a Net F/T receiver, the session log's writer) still run.
+
+    Not under SCHED_FIFO / SCHED_RR: a real-time thread that never blocks keeps the kernel's own
+    per-CPU work off its core for as long as it runs (this kernel has no real-time throttling),
+    and :meth:`check_scheduler` refuses it.
+    """
+
+    def __init__(self) -> None:
+        super().__init__(spin_s=float("inf"))
+
+    def sleep_until(self, t_s: float) -> None:
+        # not time.sleep(0): that is a real sleep of the timer slack (~50 us on the normal
+        # scheduler), long enough for the core to idle
+        while time.monotonic() < t_s:
+            os.sched_yield()
+
+    @staticmethod
+    def check_scheduler() -> None:
+        """Raises ConfigError when the calling thread runs under a real-time policy."""
+        policy = os.sched_getscheduler(0) if hasattr(os, "sched_getscheduler") else None
+        if policy is not None and policy in (getattr(os, "SCHED_FIFO", -1), getattr(os, "SCHED_RR", -1)):
+            raise ConfigError("a busy-waiting bridge cannot run under SCHED_FIFO/SCHED_RR: a real-time thread that "
+                              "never blocks starves the kernel's per-CPU work on its core; use the busy wait on "
+                              "the normal scheduler, or --rt-priority without it")
+
+    def wait(self, event: threading.Event, timeout_s: float, pump: Callable[[float], None] | None = None) -> bool:
+        deadline = time.monotonic() + max(timeout_s, 0.0)
+        while not event.is_set():
+            if time.monotonic() >= deadline:
+                return event.is_set()
+            if pump is not None:
+                pump(0.0)
+            else:
+                os.sched_yield()  # the thread that sets the event may need this CPU
         return True
 
 

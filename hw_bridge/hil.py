@@ -18,7 +18,7 @@ from .ati import AtiIds, nano25_like_calibration
 from .backends import DynamixelWorker, FtBackend, UtensilBackend
 from .bridge import BusEndpoint
 from .child_process import ChildPlacement
-from .clock import MonotonicClock, SimClock
+from .clock import BusyWaitClock, MonotonicClock, SimClock
 from .dxl_process import DynamixelUtensilProcess
 from .dxl_utensil import DynamixelUtensil, dynamixel_options, open_port
 from .errors import ConfigError
@@ -366,7 +366,7 @@ def run_once(robot, plan, trajectory, *, fault: str | None = None, fault_at_s: f
              ft_tip_path_m: np.ndarray | None = None, ft_backend: FtBackend = FtBackend.ATI_CAN,
              utensil_backend: UtensilBackend = UtensilBackend.ODRIVE, device_process: bool | None = None,
              dynamixel_worker: DynamixelWorker = DynamixelWorker.PROCESS,
-             child_placement: ChildPlacement = ChildPlacement()) -> HilRun:
+             child_placement: ChildPlacement = ChildPlacement(), busy_wait: bool = False) -> HilRun:
     """Run the plan once through the bridge against the simulated devices, optionally with one
     fault starting ``fault_at_s`` after streaming starts. ``ft_source``, ``wall_at_m`` and
     ``ft_tip_path_m``: the F/T simulator's wrench source (see :class:`HilWorld`); ``ft_backend``:
@@ -375,9 +375,18 @@ def run_once(robot, plan, trajectory, *, fault: str | None = None, fault_at_s: f
     (the utensil's). ``device_process``: the simulated devices in a process of their own (default:
     in real time with the ODrive utensil; see :class:`HilWorld`); ``dynamixel_worker``: where the
     Dynamixel utensil's cycle runs and ``child_placement`` the CPUs and niceness of the bridge's
-    child processes (see :class:`HilWorld`)."""
+    child processes (see :class:`HilWorld`); ``busy_wait``: in real time, the bridge spins
+    through its sleeps and waits instead of blocking (:class:`~hw_bridge.clock.BusyWaitClock`;
+    for a bridge on a core of its own, normal scheduler).
+
+    Raises:
+        ConfigError: ``busy_wait`` without ``realtime``, or under a real-time scheduling policy."""
     ft_backend = FtBackend(ft_backend)
-    clock = MonotonicClock() if realtime else SimClock()
+    if busy_wait and not realtime:
+        raise ConfigError("busy_wait is for a real-time run (a stepped clock never waits)")
+    if busy_wait:
+        BusyWaitClock.check_scheduler()  # before any device starts
+    clock = (BusyWaitClock() if busy_wait else MonotonicClock()) if realtime else SimClock()
     cfg = StreamConfig(rate_hz=rate_hz, max_duration_s=max_duration_s, hold_after_s=hold_after_s)
     on_datagrams = ft_backend is FtBackend.NETFT and fault in DATAGRAM_FAULTS
     world = HilWorld(robot, plan, trajectory, clock, ft_source, wall_at_m,

@@ -22,7 +22,7 @@ import numpy as np
 
 from .arm.base import ArmFault, ArmInterface
 from .bridge import BusEndpoint
-from .clock import Clock
+from .clock import BusyWaitClock, Clock
 from .errors import ConfigError, FaultActive
 from .executor import DONE, SAFETY_BRAKE, PlanExecutor
 from .ft_client import FtLink
@@ -185,7 +185,10 @@ class Streamer:
 
         Raises:
             FaultActive: the monitor holds a sticky fault from an earlier stream (clear it first).
+            ConfigError: a :class:`BusyWaitClock` under a real-time scheduling policy.
         """
+        if isinstance(self.clock, BusyWaitClock):
+            self.clock.check_scheduler()
         if self.monitor.fault is not None:
             raise FaultActive(f"safety fault '{self.monitor.fault.cause.label}' ({self.monitor.fault.detail}) is not "
                               "cleared: call StopMonitor.clear() after fixing its cause")

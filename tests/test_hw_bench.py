@@ -143,3 +143,20 @@ finally:
 
     assert got["cpus"] == list(range(os.cpu_count() or 1))
     assert got["policy"] == got["other"]
+
+
+def test_bench_busy_waiting_bridge(capsys):
+    import os
+
+    cpus = os.sched_getaffinity(0)
+    try:
+        assert main(["--seconds", "0.2", "--trials", "1", "--busy-wait", "--pin-cpu", str(max(cpus)),
+                     "--device-cpus", str(min(cpus)), "--json"]) == 0
+    finally:
+        os.sched_setaffinity(0, cpus)
+    out = json.loads(capsys.readouterr().out)
+    assert out["busy_wait"] and out["scheduler"] == "SCHED_OTHER"
+    assert all(r["cycles"] > 0 for r in out["streaming"])
+    with pytest.raises(SystemExit):
+        main(["--busy-wait", "--rt-priority", "5"])
+    assert "--busy-wait with --rt-priority" in capsys.readouterr().err

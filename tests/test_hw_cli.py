@@ -61,6 +61,8 @@ def test_without_a_log_dir_no_flight_record_is_claimed(capsys):
     (["--device-cpus", "x"], "--device-cpus: CPU list 'x'"),
     (["--pin-cpu", "999"], "--pin-cpu 999: cannot pin to it"),
     (["--clock", "sim", "--device-cpus", "0"], "--pin-cpu and --device-cpus are for --clock real"),
+    (["--clock", "sim", "--busy-wait"], "--busy-wait is for --clock real"),
+    (["--busy-wait", "--rt-priority", "10"], "--busy-wait with --rt-priority"),
 ])
 def test_hil_bad_input_exit_2(argv, msg, capsys):
     base = {"--robot": "franka_panda", "--skill": "push_pos_x"}
@@ -98,3 +100,20 @@ def test_hil_with_the_bridge_and_its_devices_on_separate_cpus(capsys):
     # a real-time run: on a loaded machine it may stop on an overrun before the spike, and its
     # timing checks may fail (rc 1); either way the run streamed and ended in a safety stop
     assert rc in (0, 1) and out["cycles"] > 0 and out["safety_stops"]
+
+
+def test_hil_busy_waiting_on_a_core_of_its_own(capsys):
+    import os
+
+    cpus = os.sched_getaffinity(0)
+    other = max(cpus)
+    try:
+        rc = main(["hil", "--robot", "franka_panda", "--skill", "push_pos_x", "--faults", "force_spike",
+                   "--fault-at", "0.1", "--pin-cpu", str(other), "--device-cpus", str(min(cpus)), "--busy-wait",
+                   "--json"])
+    finally:
+        os.sched_setaffinity(0, cpus)
+    out = json.loads(capsys.readouterr().out)
+    # as above, a real-time run; the spike still ends in a safety stop while the bridge spins
+    assert rc in (0, 1) and out["busy_wait"] and out["cycles"] > 0 and out["safety_stops"]
+    assert {s["fault"] for s in out["safety_stops"]} == {"force_spike"}

@@ -240,3 +240,19 @@ def test_a_wrist_setpoint_beyond_the_utensil_speed_in_force_stops(push):
     drive = robots.load("franka_panda", utensil_speed="drive")
     run = run_once(drive, plan, fast, max_duration_s=3.0)
     assert not run.result.safety_stops
+
+
+def test_a_busy_waiting_bridge_is_refused_where_it_cannot_run(push, monkeypatch):
+    import os
+
+    from hw_bridge.errors import ConfigError
+
+    robot, plan, traj = push
+    with pytest.raises(ConfigError, match="real-time run"):
+        run_once(robot, plan, traj, busy_wait=True)  # a stepped clock never waits
+    if hasattr(os, "SCHED_FIFO"):
+        # refused before any device process starts: a real-time thread that never blocks
+        monkeypatch.setattr(os, "sched_getscheduler", lambda pid: os.SCHED_FIFO)
+        monkeypatch.setattr("hw_bridge.hil.HilWorld", None)  # would fail if it got that far
+        with pytest.raises(ConfigError, match="SCHED_FIFO"):
+            run_once(robot, plan, traj, realtime=True, busy_wait=True)

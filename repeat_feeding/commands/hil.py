@@ -50,6 +50,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="with --clock real: pin the bridge (this process) to this CPU; pair it with --device-cpus on "
                         "the others so the simulated devices never take the bridge's core (the measured layout: "
                         "hw_bridge/README.md, Benchmark)")
+    p.add_argument("--busy-wait", action="store_true",
+                   help="with --clock real: the bridge spins through its sleeps and waits instead of blocking, so "
+                        "its core never idles (shorter, steadier cycles on a virtual machine; it takes the whole "
+                        "core: pair it with --pin-cpu and --device-cpus; normal scheduler only, not with "
+                        "--rt-priority)")
     p.add_argument("--device-cpus", metavar="LIST",
                    help="with --clock real: CPUs of the bridge's child processes (simulated devices, Dynamixel "
                         "worker), e.g. 0 or 0,2-3 (default: every CPU)")
@@ -99,6 +104,11 @@ def run(args: argparse.Namespace) -> int:
             source, tip_path = load_wrench_record(args.wrench)
         except ConfigError as e:
             raise UsageError(f"--wrench: {e}") from None
+    if args.busy_wait and args.clock != "real":
+        raise UsageError("--busy-wait is for --clock real (a stepped clock never waits)")
+    if args.busy_wait and args.rt_priority:
+        raise UsageError("--busy-wait with --rt-priority: a real-time thread that never blocks starves the kernel's "
+                         "per-CPU work on its core; choose one")
     if args.rt_priority:
         import os
 
@@ -128,7 +138,8 @@ def run(args: argparse.Namespace) -> int:
                 hil_run = run_once(robot, plan, rep.trajectory, fault=fault, fault_at_s=args.fault_at,
                                    rate_hz=args.rate, realtime=args.clock == "real", ft_source=source, wall_at_m=wall,
                                    log_dir=log_dir, ft_tip_path_m=tip_path, ft_backend=FtBackend(ft),
-                                   utensil_backend=UtensilBackend(utensil), child_placement=placement)
+                                   utensil_backend=UtensilBackend(utensil), child_placement=placement,
+                                   busy_wait=args.busy_wait)
                 runs.append(hil_run.to_dict())
                 if recorder is not None and log_dir is not None:
                     from ..recording import record_hil_session
@@ -151,7 +162,7 @@ def run(args: argparse.Namespace) -> int:
         "stop_latency_ms": max(lat) if lat else None,
         "wall_at_m": wall, "wrench": args.wrench,
         "wrench_played_by": None if not args.wrench else ("position" if tip_path is not None else "time"),
-        "clock": args.clock, "ft": ft, "utensil": utensil, "runs": runs,
+        "clock": args.clock, "busy_wait": args.busy_wait, "ft": ft, "utensil": utensil, "runs": runs,
     }
     for s in summary["phase_stops"]:
         s.pop("q", None)
