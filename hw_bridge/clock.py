@@ -32,9 +32,11 @@ class MonotonicClock:
     """``time.monotonic`` with a sleep that polls the last ``spin_s`` for a precise wake-up.
 
     ``time.sleep`` alone wakes 50-100 us late on a loaded Linux box; polling the tail trades a
-    little CPU (spin_s per cycle) for a tighter wake-up. The poll calls ``time.sleep(0)``, which
-    releases the GIL: a bare busy loop would hold it and starve the bus threads that must deliver
-    this cycle's F/T reply.
+    little CPU (spin_s per cycle) for a tighter wake-up. The poll calls ``os.sched_yield``, which
+    releases the GIL (a bare busy loop would hold it and starve the bus threads that must deliver
+    this cycle's F/T reply) and lets other threads of the CPU run. Not ``time.sleep(0)``: on the
+    normal scheduler that is a real sleep of the timer slack (~50 us), and the wake-up it polls
+    for is as late as the sleep's.
     """
 
     def __init__(self, spin_s: float = 2e-4):
@@ -48,7 +50,7 @@ class MonotonicClock:
         if rest > self.spin_s:
             time.sleep(rest - self.spin_s)
         while time.monotonic() < t_s:
-            time.sleep(0)
+            os.sched_yield()
 
     def wait(self, event: threading.Event, timeout_s: float, pump: Callable[[float], None] | None = None) -> bool:
         if pump is None:
@@ -79,13 +81,7 @@ class BusyWaitClock(MonotonicClock):
     """
 
     def __init__(self) -> None:
-        super().__init__(spin_s=float("inf"))
-
-    def sleep_until(self, t_s: float) -> None:
-        # not time.sleep(0): that is a real sleep of the timer slack (~50 us on the normal
-        # scheduler), long enough for the core to idle
-        while time.monotonic() < t_s:
-            os.sched_yield()
+        super().__init__(spin_s=float("inf"))  # the whole sleep is the tail that is polled
 
     @staticmethod
     def check_scheduler() -> None:

@@ -28,6 +28,13 @@ def test_the_busy_wait_clock_spins_through_a_sleep_where_the_default_one_blocks(
     assert busy > 0.3 > 0.1 > default
 
 
+def test_the_default_clock_polls_its_tail_on_the_cpu():
+    # half of the sleep is the polled tail: on the CPU, not in time.sleep(0), which on the normal
+    # scheduler is a sleep of the timer slack each (~12 % of the CPU for the tail)
+    share, late = _cpu_share_of_a_sleep(MonotonicClock(spin_s=0.05), 0.1)
+    assert late >= 0 and share > 0.2
+
+
 def test_the_busy_wait_clock_polls_the_pump_without_blocking():
     clock, event, timeouts = BusyWaitClock(), threading.Event(), []
 
