@@ -91,7 +91,9 @@ class PlanExecutor:
         q0 = trajectory.q[0]
         self.last = JointSetpoint(q0.copy(), np.zeros_like(q0), np.zeros_like(q0))
         self.t_end = phases[-1].t_end_s
-        self._pre_index, self._pre = self._precompute()
+        self._pre_index, pre = self._precompute()
+        # one (steps, n) array each: a setpoint is three row lookups
+        self._pre_q, self._pre_qd, self._pre_qdd = (pre[:, 0], pre[:, 1], pre[:, 2])
 
     def _precompute(self) -> tuple[dict[float, int], np.ndarray]:
         """The interpolated samples at the times :meth:`step` reaches streaming from the start (the
@@ -131,11 +133,11 @@ class PlanExecutor:
             return self._cache[1]
         k = self._pre_index.get(tau)
         if k is not None:
-            row = self._pre[k]
-            q, qd, qdd = row[0], row[1], row[2]
+            q, qd, qdd = self._pre_q[k], self._pre_qd[k], self._pre_qdd[k]
         else:
             q, qd, qdd = self._interp(tau)
-        sp = JointSetpoint(q + self._offset, qd, qdd)
+        # Until a phase stop re-anchors the plan the offset is exactly zero: no addition.
+        sp = JointSetpoint(q + self._offset if self._offset_version else q, qd, qdd)
         self._cache = (key, sp)
         return sp
 

@@ -72,3 +72,33 @@ def test_an_unreadable_state_is_a_sticky_arm_fault():
     finally:
         arm.close()
         srv.close()
+
+
+def test_the_state_is_read_without_raising_after_the_arm_process_went_away():
+    """The arm server's port closed: each target comes back as an ICMP "port unreachable" on the
+    client's connected socket; reading the state takes that error and keeps the last state (the
+    arm's dead-man and the monitor's checks stop the stream, not an exception in the loop)."""
+    import threading
+    import time
+
+    srv = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    srv.bind(("127.0.0.1", 0))
+    srv.settimeout(2.0)
+
+    def answer_first():
+        data, peer = srv.recvfrom(64)
+        srv.sendto(ua.encode_state(1.0, (0.5, -0.5), (0.0, 0.0), None), peer)
+
+    t = threading.Thread(target=answer_first)
+    t.start()
+    arm = ua.UdpArm(2, srv.getsockname()[1])
+    t.join()
+    srv.close()  # the arm's process is gone
+    try:
+        for _ in range(3):
+            arm.send_target(np.array([0.5, -0.5]), np.zeros(2))
+            time.sleep(0.01)  # the ICMP error arrives
+            st = arm.read_state()
+            assert st.t_s == 1.0 and st.q.tolist() == [0.5, -0.5] and st.qd.tolist() == [0.0, 0.0]
+    finally:
+        arm.close()

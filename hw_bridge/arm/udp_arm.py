@@ -7,6 +7,7 @@ without waiting, and a fault the arm reports refuses the next target.
 """
 from __future__ import annotations
 
+import select
 import socket
 import struct
 from enum import IntEnum
@@ -28,6 +29,7 @@ class Kind(IntEnum):
 
 
 TARGET, STOP, CLOSE, STATE = Kind.TARGET, Kind.STOP, Kind.CLOSE, Kind.STATE
+_KIND_OF = {k.value: k for k in Kind}  # a dict lookup: Kind(value) is ten times slower
 
 # Little-endian, fixed layout: a datagram from any local process is parsed, never executed (no
 # pickle on a port any user of the machine can reach).
@@ -77,11 +79,10 @@ def decode(datagram: bytes) -> tuple:
     """
     if not datagram:
         raise ArmLinkError("arm link: an empty datagram")
-    try:
-        kind = Kind(datagram[0])
-    except ValueError:
+    kind = _KIND_OF.get(datagram[0])
+    if kind is None:
         raise ArmLinkError(f"arm link: unknown datagram kind {datagram[0]} (known: "
-                           f"{', '.join(f'{k.value} {k.name}' for k in Kind)})") from None
+                           f"{', '.join(f'{k.value} {k.name}' for k in Kind)})")
     try:
         if kind is TARGET:
             _, n = _TARGET_HEAD.unpack_from(datagram)
@@ -130,15 +131,20 @@ class UdpArm:
             raise ArmLinkError(f"no state from the arm on UDP port {arm_port} within {first_state_timeout_s} s "
                                f"({e!r})") from None
         self._sock.setblocking(False)
+        self._poller = select.poll()
+        self._poller.register(self._sock, select.POLLIN)
 
     def _take(self, datagram: bytes) -> None:
         d = decode(datagram)
         if d[0] is STATE:
             _, t, q, qd, fault = d
-            self._state = ArmState(t, np.array(q), np.array(qd), fault if self._link_error is None else self._link_error)
+            v = np.array(q + qd)  # one allocation; q and qd are views of it
+            n = len(q)
+            self._state = ArmState(t, v[:n], v[n:], fault if self._link_error is None else self._link_error)
 
     def _drain(self) -> None:
-        while True:
+        # poll before each receive: an empty socket answers it without raising an exception
+        while self._poller.poll(0):
             try:
                 datagram = self._sock.recv(65536)
             except (BlockingIOError, ConnectionRefusedError):

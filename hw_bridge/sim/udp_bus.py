@@ -95,6 +95,8 @@ class UdpBus(can.BusABC):
         self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
         self._sock.bind(("127.0.0.1", port))
         self._sock.setblocking(False)
+        self._poller = select.poll()
+        self._poller.register(self._sock, select.POLLIN)
         self.port: int = self._sock.getsockname()[1]
         self.peers: list[tuple[str, int]] = []
         for p in peers:
@@ -145,19 +147,18 @@ class UdpBus(can.BusABC):
             raise can.CanOperationError("Cannot operate on a closed bus")
         if self._pending:
             return self._pending.popleft(), False
+        # Ask first, then receive: a receive on an empty non-blocking socket raises, and the
+        # exception costs more than the question (a control loop asks several times a cycle).
+        # poll() for "is there one now", select() for a wait: it keeps microseconds where
+        # poll() would round the timeout up to a whole millisecond.
+        if timeout == 0:
+            if not self._poller.poll(0):
+                return None, False
+        elif not select.select([self._sock], [], [], timeout)[0]:
+            return None, False
         try:
             data = self._sock.recv(_DATAGRAM_BYTES)
-        except BlockingIOError:
-            if timeout == 0:
-                return None, False
-            ready, _, _ = select.select([self._sock], [], [], timeout)
-            if not ready:
-                return None, False
-            try:
-                data = self._sock.recv(_DATAGRAM_BYTES)
-            except BlockingIOError:
-                return None, False
-        except ConnectionRefusedError:  # an ICMP "port unreachable" of an earlier send
+        except (BlockingIOError, ConnectionRefusedError):  # gone meanwhile; an ICMP "port unreachable" of an earlier send
             return None, False
         frames = decode_frames(data, self.channel_info)
         if len(frames) > 1:
