@@ -247,22 +247,26 @@ def main(argv: list[str] | None = None) -> int:
     dev = a.devices
     dxl = DynamixelWorker(a.dynamixel_worker)
     repeats = []
+    # every row and trial on the same devices' layout and clock
+    where = {"devices": dev, "placement": placement, "busy_wait": a.busy_wait}
+
+    def stream(rate_hz: float, **row) -> dict:
+        return _stream(robot, plan, traj, rate_hz, a.seconds, **row, **where)
+
+    def latency(**pair) -> dict:
+        return _latency(robot, plan, traj, a.trials, a.seed, **pair, **where)
+
     hog = _start_busy_core() if a.busy_core else None
     try:
         for i in range(a.repeats):
-            rows = [_stream(robot, plan, traj, 1000.0, a.seconds, devices=dev, placement=placement, busy_wait=a.busy_wait),
-                    _stream(robot, plan, traj, 500.0, a.seconds, devices=dev, placement=placement, busy_wait=a.busy_wait),
-                    _stream(robot, plan, traj, 500.0, a.seconds, log=True, devices=dev, placement=placement, busy_wait=a.busy_wait),
-                    _stream(robot, plan, traj, 500.0, a.seconds, ft=FtBackend.NETFT, devices=dev, placement=placement, busy_wait=a.busy_wait),
-                    _stream(robot, plan, traj, 500.0, a.seconds, ft=FtBackend.NETFT, utensil=UtensilBackend.DYNAMIXEL,
-                            devices=dev, dxl_worker=dxl, placement=placement, busy_wait=a.busy_wait)]
+            rows = [stream(1000.0), stream(500.0), stream(500.0, log=True), stream(500.0, ft=FtBackend.NETFT),
+                    stream(500.0, ft=FtBackend.NETFT, utensil=UtensilBackend.DYNAMIXEL, dxl_worker=dxl)]
             for r in rows:
                 r["repeat"] = i
             repeats.append(rows)
-        lat = _latency(robot, plan, traj, a.trials, a.seed, devices=dev, placement=placement, busy_wait=a.busy_wait)
-        lat_netft = _latency(robot, plan, traj, a.trials, a.seed, ft=FtBackend.NETFT, devices=dev, placement=placement, busy_wait=a.busy_wait)
-        lat_flair = _latency(robot, plan, traj, a.trials, a.seed, ft=FtBackend.NETFT, devices=dev,
-                             utensil=UtensilBackend.DYNAMIXEL, dxl_worker=dxl, placement=placement, busy_wait=a.busy_wait)
+        lat = latency()
+        lat_netft = latency(ft=FtBackend.NETFT)
+        lat_flair = latency(ft=FtBackend.NETFT, utensil=UtensilBackend.DYNAMIXEL, dxl_worker=dxl)
     finally:
         if hog is not None:
             hog.kill()

@@ -65,3 +65,18 @@ def test_the_busy_wait_clock_refuses_a_real_time_policy(monkeypatch):
         monkeypatch.setattr(os, "sched_getscheduler", lambda pid, p=policy: p)
         with pytest.raises(ConfigError, match="SCHED_FIFO/SCHED_RR"):
             BusyWaitClock.check_scheduler()
+
+
+def test_the_streamer_refuses_a_busy_wait_clock_under_a_real_time_policy(monkeypatch):
+    """Its own check, for a streamer built without run_once: before it touches a device."""
+    from types import SimpleNamespace
+
+    from hw_bridge.streamer import Streamer
+
+    if not hasattr(os, "SCHED_FIFO"):
+        pytest.skip("no real-time policies on this platform")
+    monkeypatch.setattr(os, "sched_getscheduler", lambda pid: os.SCHED_FIFO)
+    devices = None  # any use of a device would fail: the check comes first
+    s = Streamer(devices, devices, devices, SimpleNamespace(n_joints=7), devices, devices, BusyWaitClock())
+    with pytest.raises(ConfigError, match="SCHED_FIFO"):
+        s.run()
