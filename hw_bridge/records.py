@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import json
 import os
-import queue
 import threading
 import time
 from collections import deque
@@ -49,17 +48,32 @@ def as_record(record) -> dict:
 
 
 class BackgroundWriter:
-    """One thread that runs queued write jobs in order (the control loop only enqueues)."""
+    """One thread that runs queued write jobs in order (the control loop only enqueues).
 
-    def __init__(self, name: str = "session-log-writer"):
-        self._q: queue.SimpleQueue[Callable[[], None] | None] = queue.SimpleQueue()
+    Enqueuing does not wake the thread: waking it for every job (a CAN frame of the session log is
+    one) put a switch to the writer thread into every send of the control cycle. The control loop
+    wakes it once a cycle, when the cycle's work is done (:meth:`kick`), so that it writes while
+    the loop sleeps; it also looks for jobs every ``poll_s`` and at once on :meth:`drain` and
+    :meth:`close`.
+    """
+
+    def __init__(self, name: str = "session-log-writer", poll_s: float = 0.005):
+        self._jobs: deque[Callable[[], None] | None] = deque()  # append and popleft are atomic
+        self._wake = threading.Event()
+        self.poll_s = poll_s
         self.error: BaseException | None = None
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
         self._thread.start()
 
     def _run(self) -> None:
+        jobs, wake = self._jobs, self._wake
         while True:
-            job = self._q.get()
+            if not jobs:
+                # a wake-up cleared here after a job came is no lost job: the deque is looked at first
+                wake.wait(self.poll_s)
+                wake.clear()
+                continue
+            job = jobs.popleft()
             if job is None:
                 return
             try:
@@ -67,20 +81,30 @@ class BackgroundWriter:
             except BaseException as e:  # kept, and raised by close(): a log that failed must say so
                 if self.error is None:
                     self.error = e
+            # Between two jobs the control loop gets the GIL back at once: otherwise a batch holds
+            # it until the interpreter's switch interval makes this thread let go, and a cycle that
+            # is due waits for it.
+            os.sched_yield()
 
     def put(self, job: Callable[[], None]) -> None:
-        self._q.put(job)
+        self._jobs.append(job)
+
+    def kick(self) -> None:
+        """Wake the thread now (the control loop, once its cycle's jobs are queued)."""
+        self._wake.set()
 
     def drain(self, timeout_s: float = 5.0) -> bool:
         """Wait until every job queued so far has run; False on timeout."""
         done = threading.Event()
-        self._q.put(done.set)
+        self._jobs.append(done.set)
+        self._wake.set()
         return done.wait(timeout_s)
 
     def close(self) -> None:
         """Run every queued job, stop the thread; raise the first job's error, if any."""
         if self._thread.is_alive():
-            self._q.put(None)
+            self._jobs.append(None)
+            self._wake.set()
             self._thread.join()
         if self.error is not None:
             raise self.error

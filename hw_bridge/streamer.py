@@ -284,6 +284,8 @@ class Streamer:
                 writer = self.session.writer if self.session is not None else None
                 res.flight_records.append(str(self.recorder.dump(self.flight_dir, k, d.cause, writer)))
             res.decisions.append((k, d.kind, d.cause) if d.kind is not StopKind.NONE else None)
+            if self.session is not None:
+                self.session.writer.kick()  # the cycle's lines and frames are queued: write them while the loop sleeps
             w_record = perf()
             if t >= next_hb:
                 cause = self.monitor.fault.cause if self.monitor.fault else StopCause.NONE

@@ -185,3 +185,27 @@ def test_a_failed_write_is_raised_when_the_session_closes(tmp_path, monkeypatch)
     s.write_cycle({"k": 0})
     with pytest.raises(OSError, match="disk full"):
         s.close({"ok": False})
+
+
+def test_the_writer_runs_jobs_in_order_without_being_woken_for_each():
+    """put() only appends (no wake-up of the writer thread per job, which cost the control cycle a
+    thread switch per logged frame): the thread finds the jobs within its poll period, in order,
+    and drain() and close() wake it at once."""
+    import threading
+
+    from hw_bridge.records import BackgroundWriter
+
+    w = BackgroundWriter(name="test-writer", poll_s=0.002)
+    ran, last = [], threading.Event()
+    for k in range(50):
+        w.put(lambda k=k: ran.append(k))
+    w.put(last.set)
+    assert last.wait(2.0)  # no drain, no close: the thread looked for work on its own
+    assert ran == list(range(50))
+    slow = BackgroundWriter(name="test-writer-slow", poll_s=30.0)  # would sleep 30 s between looks
+    slow.put(lambda: ran.append("after"))
+    assert slow.drain(2.0) and ran[-1] == "after"
+    slow.put(lambda: 1 / 0)
+    with pytest.raises(ZeroDivisionError):
+        slow.close()  # ran the job at once, and raises its error
+    w.close()
